@@ -120,7 +120,8 @@ class DexPilotObjective:
         self.set_frame(ref, weights, q_prev)
         return self(q, grad)
 
-    def __call__(self, q: np.ndarray, grad: np.ndarray | None = None) -> float:
+    def _residuals(self, q: np.ndarray):
+        """(Jacobians 5×3×nq, vector errors E 15×3, their norms, q − q_prev, objective value) at q."""
         P, J = self.model.tips_and_jacobians(q)
         E = _C_TIPS @ P - self._ref
         n = np.sqrt(np.einsum("ij,ij->i", E, E))
@@ -128,9 +129,12 @@ class DexPilotObjective:
         # SmoothL1: n²/2δ below δ, n − δ/2 above; its derivative over n is 1/max(n, δ).
         h = np.where(n < d, (0.5 / d) * n * n, n - 0.5 * d)
         dq = q - self._q_prev
-        value = float(self._w @ h) + self.lam * float(dq @ dq)
+        return J, E, n, dq, float(self._w @ h) + self.lam * float(dq @ dq)
+
+    def __call__(self, q: np.ndarray, grad: np.ndarray | None = None) -> float:
+        J, E, n, dq, value = self._residuals(q)
         if grad is not None and grad.size:
-            G_P = _C_TIPS.T @ ((self._w / np.maximum(n, d))[:, None] * E)
+            G_P = _C_TIPS.T @ ((self._w / np.maximum(n, self.delta))[:, None] * E)
             grad[:] = G_P.ravel() @ J.reshape(-1, J.shape[-1]) + (2.0 * self.lam) * dq
         return value
 
@@ -147,14 +151,8 @@ class DexPilotObjective:
     def gauss_newton(self, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """(value, gradient, Gauss–Newton Hessian) at q. The Huber terms enter as iteratively
         reweighted least squares: weight w_i / max(‖e_i‖, δ) on J_iᵀJ_i, exact inside the quadratic zone."""
-        P, J = self.model.tips_and_jacobians(q)
-        E = _C_TIPS @ P - self._ref
-        n = np.sqrt(np.einsum("ij,ij->i", E, E))
-        d = self.delta
-        h = np.where(n < d, (0.5 / d) * n * n, n - 0.5 * d)
-        dq = q - self._q_prev
-        value = float(self._w @ h) + self.lam * float(dq @ dq)
-        c = self._w / np.maximum(n, d)
+        J, E, n, dq, value = self._residuals(q)
+        c = self._w / np.maximum(n, self.delta)
         nq = J.shape[-1]
         JV = (_C_TIPS @ J.reshape(len(J), -1)).reshape(-1, nq)  # vector Jacobians, (15·3) × nq
         c3 = np.repeat(c, 3)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from levr_log.capture.sim_quest import hand as H
+from levr_log.retarget.frames import quat_mul
 
 # p_robot = M · p_unity (spec/quest-protocol.md): Unity z → robot x, −x → y, y → z.
 M_UNITY_TO_ROBOT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -56,18 +57,7 @@ def _quat_unity(yaw_deg: float, roll_deg: float) -> np.ndarray:
     y, r = np.radians(yaw_deg) / 2, np.radians(roll_deg) / 2
     qy = np.array([0.0, np.sin(y), 0.0, np.cos(y)])
     qr = np.array([0.0, 0.0, np.sin(r), np.cos(r)])
-    return _qmul(qy, qr)
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ])
+    return quat_mul(qy, qr)
 
 
 class Motion:
