@@ -4,7 +4,7 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 
 | feature group | source topic | rule | tolerance (default) | when violated |
 |---|---|---|---|---|
-| camera images | `/camera/<name>/image` | nearest frame (acquisition time) | \\|Δt\\| ≤ 0.6·T (20 ms); an isolated dropped frame (≤ 1 % of ticks, never two in a row) shows its neighbour, ≤ 1.5·T away, counted as `filled` | refuse |
+| camera images | `/camera/<name>/image` | nearest frame (acquisition time) | \\|Δt\\| ≤ 0.6·T (20 ms); an isolated missed frame (≤ 5 % of ticks, never two in a row) shows its neighbour, ≤ 1.5·T away, counted as `filled` | refuse |
 | arm state: q, dq, effort, O_T_EE | `/robot/arm/joint_state` (1 kHz) | latest at or before the tick | age ≤ 10 ms | refuse |
 | hand state: q, effort | `/robot/hand/joint_state` (100 Hz) | linear interpolation between the bracketing samples | bracket ≤ 50 ms | refuse |
 | action (default) | `/retarget/arm` + `/retarget/hand` | latest at or before the tick: the target in force | age ≤ 250 ms | refuse |
@@ -17,10 +17,12 @@ sources begin later or end earlier than the episode window by more than `max_tri
 session is truncated and the episode is refused, not shortened in silence. Every tick of every
 required feature must be within tolerance, and no camera frame may serve two ticks: bad ticks are
 counted per feature and any bad tick refuses the episode. The one exception is explicit and
-reported: cameras drop a frame now and then (USB bandwidth, a software renderer that missed its
-deadline), and refusing a whole demonstration for one lost frame out of hundreds helps nobody, so
-isolated drops — up to `camera_max_filled_frac` of the ticks (at least one), never two in a row — show the
-neighbouring frame and are counted per camera (`filled_ticks`, in the summary and provenance).
+reported: cameras drop or delay a frame now and then (USB bandwidth, a software renderer that
+missed its deadline on a busy machine), and refusing a whole demonstration for one lost frame out
+of dozens helps nobody, so isolated misses — up to `camera_max_filled_frac` of the ticks (at least
+one), never two in a row — show the neighbouring frame and are counted per camera (`filled_ticks`,
+in the summary and provenance). A miss shows up either as a tick with no frame within 0.6·T or as
+a frame that would serve two ticks, depending on its phase to the grid; both count the same.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ class Rules:
     fps: int = 30
     camera_tol_frames: float = 0.6
     camera_fill_tol_frames: float = 1.5
-    camera_max_filled_frac: float = 0.01
+    camera_max_filled_frac: float = 0.05
     arm_state_max_age_s: float = 0.010
     hand_state_max_gap_s: float = 0.050
     action_max_age_s: float = 0.250
@@ -164,13 +166,13 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
         if src.rule == "nearest":
             cam = s.cameras[src.feature.removeprefix("camera ")]
             sm = align.nearest(cam.t_ns, ticks, src.tol_ns)
-            filled = _isolated_drops(cam.t_ns, ticks, sm, rules)
+            filled = _isolated_substitutes(cam.t_ns, ticks, sm, rules)
             if filled.any():
                 sm = align.Sampled(sm.index, sm.error_ns, sm.ok | filled)
             check(src, sm)
             reports[-1].filled_ticks = int(filled.sum())
             # A frame shown on two ticks is a made-up frame (a camera slower than the grid, or drops);
-            # the only allowed ones are the counted isolated drops.
+            # the only allowed ones are the counted isolated substitutes.
             rep = np.zeros(ticks.size, bool)
             rep[1:] = (sm.index[1:] == sm.index[:-1]) & sm.ok[1:] & ~filled[1:] & ~filled[:-1]
             if rep.any():
@@ -205,17 +207,19 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
     return EpisodePlan(s.path, w, ticks, values, frames, reports, trim_start, trim_end, origin, s.calibration)
 
 
-def _isolated_drops(t_src_ns: np.ndarray, ticks: np.ndarray, sm: align.Sampled, rules: Rules) -> np.ndarray:
-    """Ticks whose frame was dropped but whose neighbour frame is near enough, when such drops are
-    isolated and rare enough to allow (else none: the strict rule then refuses the episode)."""
+def _isolated_substitutes(t_src_ns: np.ndarray, ticks: np.ndarray, sm: align.Sampled, rules: Rules) -> np.ndarray:
+    """Ticks that must show a neighbouring frame — the frame nearest the tick is too far (dropped or
+    late), or it already served the previous tick — when such ticks are isolated and rare enough to
+    allow (else none: the strict rules then refuse the episode). Both are one missed frame of a
+    free-running camera; which of the two a miss becomes depends only on its phase to the grid."""
     wide = align.nearest(t_src_ns, ticks, int(round(rules.camera_fill_tol_frames * NS / rules.fps)))
-    fill = ~sm.ok & wide.ok
-    if not fill.any():
-        return fill
-    consecutive = fill[1:] & fill[:-1]
-    if consecutive.any() or fill.sum() > max(1.0, rules.camera_max_filled_frac * ticks.size):
-        return np.zeros_like(fill)
-    return fill
+    sub = ~sm.ok & wide.ok
+    sub[1:] |= sm.ok[1:] & sm.ok[:-1] & (sm.index[1:] == sm.index[:-1])
+    if not sub.any():
+        return sub
+    if (sub[1:] & sub[:-1]).any() or sub.sum() > max(1.0, rules.camera_max_filled_frac * ticks.size):
+        return np.zeros_like(sub)
+    return sub
 
 
 def _describe(key: str) -> str:

@@ -90,8 +90,8 @@ def print_summary(result) -> None:
     for e in result.episodes:
         for r in e.reports:
             if r.filled_ticks:
-                console.print(f"  {e.session} {e.label}: {r.feature} dropped {r.filled_ticks} isolated frame(s); "
-                              "those ticks show the neighbouring frame (allowed up to 1 %, see meta/levr_provenance.json)")
+                console.print(f"  {e.session} {e.label}: {r.feature} missed {r.filled_ticks} isolated frame(s); "
+                              "those ticks show the neighbouring frame (allowed up to 5 %, see meta/levr_provenance.json)")
     for r in result.refused:
         console.print(f"  [yellow]skipped[/yellow] {r}")
     console.print(f"load it with: LeRobotDataset({result.repo_id!r}, root={str(result.root)!r}, video_backend='pyav')")

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from levr_log.errors import UserError
-from levr_log.export import EpisodeRefused, ExportRequest, export
+from levr_log.export import EpisodeRefused, ExportRequest, align, export
+from levr_log.export.plan import Rules, _isolated_substitutes
 from levr_log.log.pb import levr_pb2 as pb
 
 from .conftest import CAMERAS, levr
@@ -135,3 +137,30 @@ def test_sessions_with_different_cameras_cannot_share_a_dataset(build, tmp_path)
     b = build("one_cam", **{**BASE, "cameras": ("overhead",)})
     with pytest.raises(UserError, match="sessions disagree on cameras: good_short.mcap has overhead 320×240, third_person"):
         _export(tmp_path, [a, b])
+
+
+def _substitutes(frames_ns, n_ticks=100):
+    rules = Rules()
+    ticks = np.arange(n_ticks, dtype=np.int64) * (align.NS // rules.fps)
+    frames = np.asarray(frames_ns, np.int64)
+    return _isolated_substitutes(frames, ticks, align.nearest(frames, ticks, rules.camera_tol_ns), rules), ticks
+
+
+def test_a_missed_frame_that_makes_a_neighbour_serve_two_ticks_is_one_substitute():
+    _, ticks = _substitutes([0])
+    frames = np.delete(ticks.copy(), 50)
+    frames[50] -= 15_000_000  # frame 51 came 15 ms early: it is the nearest one for ticks 50 and 51
+    sub, _ = _substitutes(frames)
+    assert np.flatnonzero(sub).tolist() == [51]
+    on_time, _ = _substitutes(ticks)
+    assert not on_time.any()
+
+
+def test_substitutes_beyond_five_percent_or_in_a_row_are_not_allowed():
+    _, ticks = _substitutes([0])
+    many = np.delete(ticks, np.arange(5, 100, 14))  # 7 isolated drops in 100 ticks
+    assert not _substitutes(many)[0].any()
+    few = np.delete(ticks, [20, 60])
+    assert _substitutes(few)[0].sum() == 2
+    in_a_row = np.delete(ticks, [40, 41])
+    assert not _substitutes(in_a_row)[0].any()
