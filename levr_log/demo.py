@@ -2,8 +2,8 @@
 
 sim robot server ─┐
 stand-in Quest ───┴─▶ levr teleop (3 rendered cameras) ─▶ session.mcap
-    ─▶ levr retarget --compare (two parameter sets)  ─▶ retargeted/*.mcap + metric table
     ─▶ levr export (LeRobot v3.0) ─▶ dataset/, reloaded with LeRobotDataset
+    ─▶ levr retarget --compare (two parameter sets)  ─▶ retargeted/*.mcap + metric table
     ─▶ levr replay --to mujoco --render ─▶ replay.mp4 (+ replay.mcap)
     ─▶ levr view --save / levr report ─▶ session.rrd, report.html
 
@@ -119,7 +119,7 @@ def _step(title: str) -> None:
     console.rule(f"[bold]{title}")
 
 
-def _run(args: list[str], log: Path | None = None) -> None:
+def _run(args: list[str], log: Path | None = None, *, check: bool = True) -> subprocess.CompletedProcess:
     """A foreground levr command; its output shows (it is the demo), failures stop the demo."""
     from levr_log.ui import console
 
@@ -130,8 +130,38 @@ def _run(args: list[str], log: Path | None = None) -> None:
         log.write_text(res.stdout)
     sys.stdout.write(res.stdout)
     sys.stdout.flush()
-    if res.returncode != 0:
+    if check and res.returncode != 0:
         raise UserError(f"the demo step `levr {args[0]}` failed (exit {res.returncode}); its output is above")
+    return res
+
+
+def _live(out: Path, session: Path, seconds: float, children: _Children) -> None:
+    """Sim robot server + stand-in Quest → `levr teleop` for `seconds`, stopped like an operator would."""
+    from levr_log.ui import console
+
+    logs = out / "logs"
+    robot_port, quest_port = _free_port(), _free_port()
+    server = children.start("serve-robot", ["serve-robot", "--backend", "sim", "--port", str(robot_port),
+                                            "--log", str(out / "robot_server.mcap")])
+    _wait_port(robot_port, server, "levr serve-robot")
+    teleop = children.start("teleop", [
+        "teleop", "--out", str(session), "--robot", f"127.0.0.1:{robot_port}", "--sim-cameras",
+        "--task", TASK, "--tcp-port", str(quest_port), "--udp-port", "-1",
+        "--no-key-clutch",
+    ])
+    _wait_port(quest_port, teleop, "levr teleop")
+    console.print(f"robot server on 127.0.0.1:{robot_port}, teleop listening on {quest_port}; "
+                  f"streaming {seconds:g} s of the orange-cube motion…")
+    quest = children.start("sim-quest", ["sim-quest", "--motion", "orange_cube", "--duration", f"{seconds:g}",
+                                         "--port", str(quest_port)])
+    quest.wait()
+    time.sleep(0.5)  # the last frames reach the robot; then stop as an operator would (Ctrl-C)
+    os.killpg(teleop.pid, signal.SIGTERM)
+    teleop.wait(60)
+    sys.stdout.write((logs / "teleop.log").read_text())
+    if teleop.returncode != 0:
+        raise UserError(f"levr teleop failed (exit {teleop.returncode}); see {logs / 'teleop.log'}")
+    children.stop_all()
 
 
 def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
@@ -147,39 +177,31 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
     children = _Children(logs)
     t0 = time.monotonic()
     try:
-        _step("1/6 sim robot server + stand-in Quest → levr teleop (live, recorded, 3 rendered cameras)")
-        robot_port, quest_port = _free_port(), _free_port()
-        server = children.start("serve-robot", ["serve-robot", "--backend", "sim", "--port", str(robot_port),
-                                                "--log", str(out / "robot_server.mcap")])
-        _wait_port(robot_port, server, "levr serve-robot")
-        teleop = children.start("teleop", [
-            "teleop", "--out", str(session), "--robot", f"127.0.0.1:{robot_port}", "--sim-cameras",
-            "--task", TASK, "--tcp-port", str(quest_port), "--udp-port", "-1",
-            "--no-key-clutch",
-        ])
-        _wait_port(quest_port, teleop, "levr teleop")
-        console.print(f"robot server on 127.0.0.1:{robot_port}, teleop listening on {quest_port}; "
-                      f"streaming {seconds:g} s of the orange-cube motion…")
-        quest = children.start("sim-quest", ["sim-quest", "--motion", "orange_cube", "--duration", f"{seconds:g}",
-                                             "--port", str(quest_port)])
-        quest.wait()
-        time.sleep(0.5)  # the last frames reach the robot; then stop as an operator would (Ctrl-C)
-        os.killpg(teleop.pid, signal.SIGTERM)
-        teleop.wait(60)
-        sys.stdout.write((logs / "teleop.log").read_text())
-        if teleop.returncode != 0:
-            raise UserError(f"levr teleop failed (exit {teleop.returncode}); see {logs / 'teleop.log'}")
-        children.stop_all()
+        dataset = out / "dataset"
+        for attempt in (1, 2):
+            _step("1/6 sim robot server + stand-in Quest → levr teleop (live, recorded, 3 rendered cameras)")
+            _live(out, session, seconds, children)
+            _step("2/6 export a LeRobot v3.0 dataset (the live actions), then reload it")
+            res = _run(["export", str(session), "--repo-id", REPO_ID, "--root", str(dataset)], logs / "export.log",
+                       check=False)
+            if res.returncode == 0:
+                break
+            if attempt == 2 or "refused" not in res.stdout:
+                raise UserError(f"the demo step `levr export` failed (exit {res.returncode}); its output is above")
+            # A refusal is export doing its job (a stalled camera is not padded); on a shared machine
+            # a stall can happen, so the demo records once more, as an operator would.
+            console.print("[yellow]the export refused this live session (reason above); recording it again")
+            for stale in (session, out / "robot_server.mcap", dataset, dataset.with_name(dataset.name + ".partial")):
+                if stale.is_dir():
+                    shutil.rmtree(stale)
+                else:
+                    stale.unlink(missing_ok=True)
+        console.print(_reload(dataset))
 
-        _step("2/6 re-retarget offline with a second parameter set, side by side")
+        _step("3/6 re-retarget offline with a second parameter set, side by side")
         derived = out / "retargeted"
         _run(["retarget", str(session), "--compare", *PARAMS, "--out", str(derived)], logs / "retarget.log")
         smooth = _derived_for(derived, PARAMS[1])
-
-        _step("3/6 export a LeRobot v3.0 dataset (the live actions), then reload it")
-        dataset = out / "dataset"
-        _run(["export", str(session), "--repo-id", REPO_ID, "--root", str(dataset)], logs / "export.log")
-        console.print(_reload(dataset))
 
         _step(f"4/6 replay the {PARAMS[1]} actions into MuJoCo, rendering the three cameras")
         video = out / "replay.mp4"
