@@ -41,8 +41,7 @@ class _ZstdPerWriter:
     local = threading.local()
 
     def compress(self, data: bytes) -> bytes:
-        level = getattr(self.local, "level", 3)
-        return zstandard.compress(data) if level == 3 else zstandard.ZstdCompressor(level=level).compress(data)
+        return zstandard.compress(data, getattr(self.local, "level", 3))
 
     def __getattr__(self, name: str) -> object:
         return getattr(zstandard, name)
@@ -54,7 +53,7 @@ class _ZstdLevel:
     __slots__ = ("level", "previous")
 
     def __init__(self, level: int) -> None:
-        self.level, self.previous = level, 3
+        self.level, self.previous = level, 3  # previous: set by __enter__
 
     def __enter__(self) -> None:
         self.previous = getattr(_ZstdPerWriter.local, "level", 3)

@@ -86,16 +86,13 @@ class ArmIK:
         self._T_E_tool = np.linalg.inv(self.T_tool_E)
         self._T_E_flange = np.linalg.inv(franka.T_flange_E())
         ranges = Q_MAX - Q_MIN
-        self._wn = np.asarray(p.neutral_joint_weights) / ranges
-        self._wc = np.asarray(p.continuity_joint_weights) / ranges
         self._q_neutral_l = [float(v) for v in p.neutral_rad]
-        self._wn_l = self._wn.tolist()
-        self._wc_l = self._wc.tolist()
+        self._wn_l = (np.asarray(p.neutral_joint_weights) / ranges).tolist()
+        self._wc_l = (np.asarray(p.continuity_joint_weights) / ranges).tolist()
         self._w = (p.weights.manipulability, p.weights.neutral, p.weights.continuity)
         self._fk_tol_m = p.fk_tol_mm * 1e-3
         self._fk_tol_rad = math.radians(p.fk_tol_deg)
         self._q7_lo, self._q7_hi = float(Q_MIN[6]), float(Q_MAX[6])
-        self._parts: tuple[float, float] | None = None
 
     # -- kinematics --------------------------------------------------------------------------------
     def fk_tool(self, q_arm: np.ndarray) -> np.ndarray:
@@ -103,20 +100,20 @@ class ArmIK:
         return geofikpy.franka_fk(list(q_arm), "F") @ self.T_flange_tool
 
     # -- scoring -----------------------------------------------------------------------------------
-    def _evaluate(self, t: _Target, q7: float, q_prev: list[float], best: _Best) -> float:
-        """Best J over the verified solutions at this q7 (_INVALID if none); updates `best`.
+    def _evaluate(self, t: _Target, q7: float, q_prev: list[float], best: _Best) -> tuple[float, tuple | None]:
+        """(best J over the verified solutions at this q7 (_INVALID if none), its (S, continuity
+        distance) or None); updates `best`.
 
         Plain-float loops: with ≤ 8 candidates of 7 joints, numpy's per-call overhead costs more
         than the arithmetic, and this runs ~4 times per tracking frame.
         """
         best.evaluations += 1
-        self._parts = None
         if not t.reachable(q7):
-            return _INVALID
+            return _INVALID, None
         sols, n = geofikpy.franka_ik_q7(t.r, t.ROE, q7)
         if n:
             best.any_analytic = True
-        top = _INVALID
+        top, parts = _INVALID, None
         wm, wn, wc = self._w
         for k in range(n):
             q = sols[k]
@@ -135,11 +132,11 @@ class ArmIK:
             smooth = wm * manip - wn * dn
             score = smooth - wc * dc
             if score > top:
-                top, self._parts = score, (smooth, dc)
+                top, parts = score, (smooth, dc)
             if score > best.score:
                 best.score, best.q7, best.q, best.branch = score, q7, q, k
                 best.manipulability, best.error = manip, err
-        return top
+        return top, parts
 
     def _search(self, t: _Target, q_prev: list[float], q7_prev: float | None) -> tuple[_Best, bool]:
         best = _Best()
@@ -201,15 +198,14 @@ class ArmIK:
 
     def _sample(self, t: _Target, x: float, q_prev: list[float], best: _Best):
         """(q7, J, (S, continuity distance) of the top candidate or None)."""
-        f = self._evaluate(t, x, q_prev, best)
-        return x, f, self._parts
+        return (x, *self._evaluate(t, x, q_prev, best))
 
     def _brent(self, t: _Target, q_prev: list[float], lo: float, hi: float, tol: float, best: _Best) -> None:
         if hi - lo <= tol:
             self._evaluate(t, 0.5 * (lo + hi), q_prev, best)
             return
         # `best` keeps the best point ever evaluated, so the result never falls below the grid's.
-        minimize_scalar(lambda q7: -self._evaluate(t, float(q7), q_prev, best),
+        minimize_scalar(lambda q7: -self._evaluate(t, float(q7), q_prev, best)[0],
                         bounds=(lo, hi), method="bounded", options={"xatol": tol, "maxiter": 100})
 
     # -- solve -------------------------------------------------------------------------------------

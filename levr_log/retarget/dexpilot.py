@@ -108,10 +108,10 @@ class DexPilotObjective:
         self._w = np.zeros(N_VECTORS)
         self._q_prev = np.zeros(model.nq)
         self._2lam_eye = 2.0 * regularization * np.eye(model.nq)
+        self._v_wrist = _C_WRIST * model.p_base  # V = C [p_base; P]: the constant wrist column
 
     def set_frame(self, ref: np.ndarray, weights: np.ndarray, q_prev: np.ndarray) -> None:
-        # V = C [p_base; P]: the constant wrist column moves to the reference side.
-        self._ref = ref - _C_WRIST * self.model.p_base
+        self._ref = ref - self._v_wrist  # the constant wrist column moves to the reference side
         self._w = weights * (1.0 / N_VECTORS)
         self._q_prev = q_prev
 
@@ -140,7 +140,7 @@ class DexPilotObjective:
 
     def robot_vectors(self, q: np.ndarray) -> np.ndarray:
         """The 15 DexPilot vectors of the robot hand at q (solver joint order), base frame."""
-        return _C_TIPS @ self.model.tips(q) + _C_WRIST * self.model.p_base
+        return _C_TIPS @ self.model.tips(q) + self._v_wrist
 
     def vector_cost(self, V: np.ndarray, ref: np.ndarray, weights: np.ndarray) -> float:
         """The vector term alone (what dex-retargeting's objective returns)."""
@@ -266,8 +266,7 @@ class DexPilotSolver:
             self._opt.optimize(y1)
         except (nlopt.RoundoffLimited, RuntimeError, ValueError):
             pass  # the best point evaluated so far stands
-        if not np.isfinite(self._best_value):
-            return DexPilotResult(x0.copy(), float("nan"), self._evals, False)
+        # _best_value started at the finite f1 and only ever decreased: no failure is left here.
         # Scaling by D and back can leave q a few ulps outside a bound.
         q = np.clip(self._best_q, self.model.lower, self.model.upper)
         self.q_prev = q

@@ -180,11 +180,7 @@ def teleoperated_window(d: SessionData) -> tuple[int, int]:
 def missed_ticks(ticks: np.ndarray) -> int:
     """Samples missing from a control-tick counter, in units of the stream's own step (the hand
     state carries the 1 kHz tick but is published every 10th)."""
-    if ticks.size < 2:
-        return 0
-    d = np.diff(ticks.astype(np.int64))
-    step = max(int(np.median(d)), 1)
-    return int(np.clip(np.rint(d / step) - 1, 0, None).sum())
+    return missing_frames(ticks, max(int(nominal_period_ns(ticks)), 1))
 
 
 def session_metrics(d: SessionData) -> SessionMetrics:
