@@ -69,8 +69,8 @@ class Teleop:
         self._lock = threading.Lock()  # the tap may be called from several capture threads
         self._started = False
         self._key_clutch = False  # requested by the key reader
-        self._clutched_key = False  # what the pipeline was last told
         self._fist_closed = False
+        self._clutch_by: str | None = None  # what engaged the clutch the pipeline was told of
         self._seq = 0
         self._with_hand = client.hand_dof > 0
         self._robot_down_until = 0.0
@@ -141,24 +141,24 @@ class Teleop:
         self.counters["anchors"] += 1
 
     def _clutch_transitions(self, msg: pb.HandTracking, mono_ns: int) -> None:
-        """Events for clutch changes, written before the frame (offline sees them first too)."""
+        """Events for clutch changes, written before the frame (offline sees them first too).
+
+        Fist and key are one clutch: it engages when either closes and releases (re-anchoring)
+        when neither holds any more, so letting go of one while the other holds moves nothing.
+        """
         if self.pipeline.params.clutch_on_left_fist and msg.left_fist != _FIST_ABSENT:
-            closed = msg.left_fist == _FIST_CLOSED
-            if closed != self._fist_closed:
-                self._fist_closed = closed
-                if closed:
-                    self._event(_EV.CLUTCH_ENGAGED, mono_ns - 2, "leftFist")
-                else:
-                    self._event(_EV.CLUTCH_RELEASED, mono_ns - 2, "leftFist")
-                    self._anchor(mono_ns - 1, "clutch released (leftFist)")
-        key = self._key_clutch
-        if key != self._clutched_key:
-            self._clutched_key = key
-            if key:
-                self._event(_EV.CLUTCH_ENGAGED, mono_ns - 2, "key")
-            else:
-                self._event(_EV.CLUTCH_RELEASED, mono_ns - 2, "key")
-                self._anchor(mono_ns - 1, "clutch released (key)")
+            self._fist_closed = msg.left_fist == _FIST_CLOSED
+        holding = {"leftFist": self._fist_closed, "key": self._key_clutch}
+        if any(holding.values()):
+            if self._clutch_by is None:
+                self._clutch_by = "leftFist" if self._fist_closed else "key"
+                self._event(_EV.CLUTCH_ENGAGED, mono_ns - 2, self._clutch_by)
+            elif not holding[self._clutch_by]:
+                self._clutch_by = "key" if self._key_clutch else "leftFist"  # handed over: say who lets go
+        elif self._clutch_by is not None:
+            by, self._clutch_by = self._clutch_by, None
+            self._event(_EV.CLUTCH_RELEASED, mono_ns - 2, by)
+            self._anchor(mono_ns - 1, f"clutch released ({by})")
 
     def _frame(self, topic: str, msg: pb.HandTracking, mono_ns: int) -> None:
         if not self._started:

@@ -228,3 +228,24 @@ def test_teleop_without_a_robot_is_one_sentence(tmp_path):
     assert r.stderr.startswith(f"levr: teleop needs a robot: cannot reach the robot server at 127.0.0.1:{port}")
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_fist_released_while_the_key_holds_keeps_the_clutch(tmp_path, sim_server):
+    """Fist and key are one clutch: opening the fist while the key is still down moves nothing."""
+    def hold_key(teleop):
+        time.sleep(0.9)
+        teleop.set_key_clutch(True)  # before the fist (1.1–1.9 s) and released after it
+        time.sleep(1.5)
+        teleop.set_key_clutch(False)
+
+    run = run_live(tmp_path / "overlap.mcap", sim_server.port, clutch_motion(), seconds=3.5, dialect="legacy",
+                   during=hold_key)
+    kinds = [(m.kind, m.text) for _, m in read(run.out, topics.SESSION_EVENTS)
+             if m.kind in (EV.ANCHOR, EV.CLUTCH_ENGAGED, EV.CLUTCH_RELEASED)]
+    assert kinds == [(EV.ANCHOR, "teleop start"), (EV.CLUTCH_ENGAGED, "key"), (EV.CLUTCH_RELEASED, "key"),
+                     (EV.ANCHOR, "clutch released (key)")]
+    holds = [m.hold for _, m in read(run.out, topics.RETARGET_ARM)]
+    first, last = holds.index(pb.HOLD_CLUTCH), len(holds) - 1 - holds[::-1].index(pb.HOLD_CLUTCH)
+    assert all(h == pb.HOLD_CLUTCH for h in holds[first:last + 1])  # one unbroken clutch
+    assert last - first > 80  # ~1.5 s at 70 Hz
+    assert_offline_equals_live(run.out, tmp_path)
