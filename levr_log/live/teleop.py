@@ -38,12 +38,10 @@ _FIST_ABSENT = pb.HandTracking.FIST_ABSENT
 
 @dataclass
 class Latency:
-    """Per-frame stage times (ns) of the commands sent: received → parsed → retargeted → sent."""
+    """Received → sent time (ns) of each command sent, for the summary; the per-stage times are in
+    every recorded `JointCommand`."""
 
     recv_to_sent_ns: list[int] = field(default_factory=list)
-    recv_to_parsed_ns: list[int] = field(default_factory=list)
-    parsed_to_retargeted_ns: list[int] = field(default_factory=list)
-    retargeted_to_sent_ns: list[int] = field(default_factory=list)
 
     def percentiles_ms(self) -> dict[str, float]:
         a = np.array(self.recv_to_sent_ns, dtype=float) / 1e6
@@ -66,6 +64,7 @@ class Teleop:
         self.capture = None
         self.counters: Counter[str] = Counter()
         self.latency = Latency()
+        self.targets: tuple[np.ndarray, np.ndarray | None] | None = None  # the latest (arm, hand), sent or not
         self._lock = threading.Lock()  # the tap may be called from several capture threads
         self._started = False
         self._key_clutch = False  # requested by the key reader
@@ -187,12 +186,13 @@ class Teleop:
                 hand = out
         if arm is None:
             return
+        q_arm = _by_name(arm.names, arm.position, franka.JOINT_NAMES)
+        q_hand = _by_name(hand.names, hand.position, xhand.JOINT_NAMES) if hand is not None else None
+        self.targets = (q_arm, q_hand)
         if not self.send:
             self.counters["offered"] += 1
             self.counters["not_sent/closing"] += 1
             return
-        q_arm = _by_name(arm.names, arm.position, franka.JOINT_NAMES)
-        q_hand = _by_name(hand.names, hand.position, xhand.JOINT_NAMES) if hand is not None else None
         self._send(msg, mono_ns, retargeted, q_arm, q_hand if self._with_hand else None)
 
     def _send(self, msg: pb.HandTracking, mono_ns: int, retargeted: int, q_arm, q_hand) -> None:
@@ -253,11 +253,7 @@ class Teleop:
                                   sent_mono_ns=sent, reply=reply, sequence=seq)
             self.recorder.put(topic, cmd, sent)
         self.counters["sent"] += 1
-        lat = self.latency
-        lat.recv_to_sent_ns.append(sent - recv)
-        lat.recv_to_parsed_ns.append(parsed - recv)
-        lat.parsed_to_retargeted_ns.append(retargeted - parsed)
-        lat.retargeted_to_sent_ns.append(sent - retargeted)
+        self.latency.recv_to_sent_ns.append(sent - recv)
 
     def _fail(self, stage: str, why: str) -> None:
         self.counters[f"failed/{stage}"] += 1

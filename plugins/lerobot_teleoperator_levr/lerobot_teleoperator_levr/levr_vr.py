@@ -35,10 +35,9 @@ from levr_log.capture.recorder import Recorder
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource, split_address
 from levr_log.export.presets import LEFRANX
 from levr_log.live.teleop import Teleop
-from levr_log.log import SessionClock, topics
+from levr_log.log import SessionClock
 from levr_log.log.metadata import SESSION_METADATA, session_metadata
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from levr_log.models.paths import model_path
 from levr_log.retarget import RetargetPipeline, load_params
 from levr_log.robot.client import RobotClient, RobotError
@@ -63,22 +62,13 @@ class _Segment:
         self.recorder.start()
         self.recorder.write_robot_description(urdf)
         self.recorder.event(pb.SessionEvent.SESSION_START, text=f"lerobot teleop: {label}")
-        self.arm: np.ndarray | None = None
-        self.hand: np.ndarray | None = None
         self.teleop = Teleop(RetargetPipeline(params), client, send=False)
-        self.teleop.capture = SimpleNamespace(recorder=self)  # Teleop records through us
+        self.teleop.capture = SimpleNamespace(recorder=self.recorder)  # all Teleop needs of a Capture
 
-    # The recorder interface Teleop uses (put + clock), with the latest targets kept on the way.
-    @property
-    def clock(self) -> SessionClock:
-        return self.recorder.clock
-
-    def put(self, topic: str, msg: Message, mono_ns: int, publish_mono_ns: int | None = None) -> bool:
-        if topic == topics.RETARGET_ARM:
-            self.arm = _by_name(msg.names, msg.position, franka.JOINT_NAMES)
-        elif topic == topics.RETARGET_HAND:
-            self.hand = _by_name(msg.names, msg.position, xhand.JOINT_NAMES)
-        return self.recorder.put(topic, msg, mono_ns, publish_mono_ns)
+    def targets(self) -> np.ndarray | None:
+        """The latest 19 joint targets (arm then hand), None before the first frame."""
+        t = self.teleop.targets
+        return None if t is None or t[1] is None else np.concatenate(t)
 
     def close(self, why: str) -> None:
         self.recorder.event(pb.SessionEvent.SESSION_STOP, text=why)
@@ -203,8 +193,8 @@ class LevrVR(Teleoperator):
         seg = _Segment(path, self.clock, self.params, self.client, label)
         with self._lock:
             old, self._seg = self._seg, seg
-            if old is not None:
-                self._hold = _targets(old) if _targets(old) is not None else self._hold
+            if old is not None and old.targets() is not None:
+                self._hold = old.targets()
         if old is not None:
             old.close(f"next: {label}")
         self.files.append(path)
@@ -243,7 +233,7 @@ class LevrVR(Teleoperator):
         if self.quest is None:
             raise DeviceNotConnectedError(f"{self} is not connected")
         with self._lock:
-            q = _targets(self._seg) if self._seg is not None else None
+            q = self._seg.targets() if self._seg is not None else None
         if q is None:
             q = self._hold if self._hold is not None else self._measured()
         return {n: float(v) for n, v in zip(ACTION_NAMES, q, strict=True)}
@@ -256,20 +246,6 @@ class LevrVR(Teleoperator):
             raise ConnectionError(f"levr_vr has no tracking yet and cannot read the robot to hold: {e}") from None
         self._hold = np.concatenate([arm.q, hand.q])
         return self._hold
-
-
-def _targets(seg: _Segment) -> np.ndarray | None:
-    if seg.arm is None:
-        return None
-    hand = seg.hand if seg.hand is not None else None
-    if hand is None:
-        return None
-    return np.concatenate([seg.arm, hand])
-
-
-def _by_name(names, position, wanted: tuple[str, ...]) -> np.ndarray:
-    index = {n: i for i, n in enumerate(names)}
-    return np.array([position[index[n]] for n in wanted], dtype=float)
 
 
 def _free(path: Path) -> Path:
