@@ -45,7 +45,7 @@ def print_ready(cap: Capture) -> None:
         listen.append(f"tcp {q.tcp_address[0]}:{q.tcp_address[1]}")
     if q and q.udp_address:
         listen.append(f"udp {q.udp_address[0]}:{q.udp_address[1]}")
-    cams = ", ".join(r.source.names[0] for r in cap.cameras) or "none"
+    cams = ", ".join(n for r in cap.cameras for n in r.source.names) or "none"
     console.print(f"recording to {cap.config.out}; Quest on {', '.join(listen)}; cameras: {cams}; "
                   f"robot: {cap.config.robot or 'none'}; Ctrl-C to stop", soft_wrap=True)
 
