@@ -86,6 +86,13 @@ class CaptureSummary:
     pinky_shifted: bool | None
     counters: dict[str, int]
 
+    def checked(self, out: Path) -> CaptureSummary:
+        """This summary, or a UserError when the recording could not be written to the end."""
+        if self.recorder.error:
+            raise UserError(f"the recording stopped early: {self.stopped_because}; what was written is kept "
+                            f"(run `levr recover {out} FIXED.mcap` if it does not open)")
+        return self
+
     @property
     def rejected(self) -> dict[str, int]:
         p = "vr/rejected/"
@@ -244,6 +251,10 @@ class Capture:
     # -- shutting down --------------------------------------------------------------------------
     def stop(self, why: str) -> CaptureSummary:
         """Stop the producers, then let the recorder write what they gave it and close the file."""
+        with _signals_deferred():
+            return self._stop(why)
+
+    def _stop(self, why: str) -> CaptureSummary:
         self._teardown()
         assert self.recorder is not None
         pairer = self.quest.pairer if self.quest else None
@@ -316,12 +327,8 @@ def run_capture(
     except KeyboardInterrupt as e:  # before the wait started
         why = "interrupted" if not str(e) else f"interrupted ({e})"
     finally:
-        with _signals_deferred():
-            summary = cap.stop(why)
-    if summary.recorder.error:
-        raise UserError(f"the recording stopped early: {why}; what was written is kept "
-                        f"(run `levr recover {config.out} FIXED.mcap` if it does not open)")
-    return summary
+        summary = cap.stop(why)
+    return summary.checked(config.out)
 
 
 def capture_config(

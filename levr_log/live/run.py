@@ -52,7 +52,6 @@ def run_teleop(
     cfg: TeleopConfig,
     *,
     on_ready: Callable[[Capture], None] | None = None,
-    on_status: Callable[[object], None] | None = None,
 ) -> TeleopSummary:
     # The frame path shares the GIL with the 1 kHz robot-state reader and the recorder; with
     # CPython's default 5 ms switch interval a tracking frame can wait several of those before it
@@ -95,14 +94,14 @@ def run_teleop(
                 key.start()
             if on_ready:
                 on_ready(cap)
-            why = cap.wait(on_status)
+            why = cap.wait()
         except KeyboardInterrupt as e:  # before the wait started
             why = "interrupted" if not str(e) else f"interrupted ({e})"
         finally:
             if key:
                 key.stop()
             summary = _finish(cap, teleop, client, why)
-    return TeleopSummary(summary, dict(teleop.counters), teleop.latency.percentiles_ms(), params.hash,
+    return TeleopSummary(summary.checked(cfg.out), dict(teleop.counters), teleop.latency.percentiles_ms(), params.hash,
                          f"{client.address} ({client.mode} mode, backend {client.info.backend})")
 
 
