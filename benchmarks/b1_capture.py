@@ -32,7 +32,6 @@ import sys
 import tempfile
 import threading
 import time
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,16 +52,9 @@ DRIVER_BUFFERS = 4  # frames a camera driver queues for a late reader (V4L2's us
 
 def noisy_frames(name: str, n: int = POOL, sigma: float = 3.0) -> list[np.ndarray]:
     """Frames with a moving square, a gradient and Gaussian sensor noise (σ = 3 grey levels)."""
-    out = []
-    for k in range(n):
-        rng = np.random.default_rng([zlib.crc32(name.encode()), k])
-        img = np.full((H, W, 3), (90, 110, 130), np.float32)
-        img[:, :, 0] += np.linspace(0, 60, W)[None, :]
-        x = (k * 7) % (W - 40)
-        img[100:140, x : x + 40] = (230, 120, 20)
-        img += rng.normal(0.0, sigma, img.shape)
-        out.append(np.clip(img, 0, 255).astype(np.uint8))
-    return out
+    from tests.fixtures.sessions import noisy_frame
+
+    return [noisy_frame(name, k, H, W, sigma, step=7) for k in range(n)]
 
 
 def cpu_s() -> float:
@@ -193,11 +185,9 @@ def run_lerobot(seconds: float, workdir: Path) -> dict:
 
 # -- parent -----------------------------------------------------------------------------------------
 def start_robot_server() -> tuple[subprocess.Popen, str]:
-    import socket
+    from tests.fixtures.net import free_port
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     p = subprocess.Popen([sys.executable, "-m", "levr_log.cli", "serve-robot", "--port", str(port)],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert p.stdout is not None

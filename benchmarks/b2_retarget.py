@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import statistics
 import sys
@@ -42,6 +41,7 @@ import geofikpy  # noqa: E402
 from dex_retargeting.retargeting_config import RetargetingConfig  # noqa: E402
 from scipy.optimize import minimize_scalar  # noqa: E402
 
+from benchmarks._common import emitter  # noqa: E402
 from levr_log.log import SessionReader, topics  # noqa: E402
 from levr_log.log.pb import levr_pb2 as pb  # noqa: E402
 from levr_log.models import paths, xhand  # noqa: E402
@@ -56,8 +56,7 @@ from tests.fixtures.sessions import build_session  # noqa: E402
 CAMERAS = ("overhead", "third_person", "wrist")
 
 
-def emit(**row) -> None:
-    print(json.dumps({"bench": "b2_retarget", **row}, sort_keys=True), flush=True)
+emit = emitter("b2_retarget")
 
 
 @contextlib.contextmanager

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -28,17 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks._common import emitter  # noqa: E402
 from levr_log.log import SessionReader, topics  # noqa: E402
+from tests.fixtures.net import free_port  # noqa: E402
 
 LEVR = [sys.executable, "-m", "levr_log.cli"]
-
-
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -47,8 +40,7 @@ def proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def emit(**row) -> None:
-    print(json.dumps({"bench": "b3_latency", **row}, sort_keys=True), flush=True)
+emit = emitter("b3_latency")
 
 
 def one_run(d: Path, seconds: float, k: int) -> dict:

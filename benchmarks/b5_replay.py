@@ -13,7 +13,6 @@ Prints one JSON line per measurement, then the ratios (median of pairs) last.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -24,15 +23,14 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks._common import emitter  # noqa: E402
 from levr_log.replay import load_actions, replay_mujoco  # noqa: E402
 from levr_log.replay.robot import replay_robot  # noqa: E402
 from levr_log.retarget import load_params, retarget_session  # noqa: E402
 from levr_log.robot import RobotClient, build_server  # noqa: E402
 from tests.fixtures.sessions import build_session  # noqa: E402
 
-
-def emit(**row) -> None:
-    print(json.dumps({"bench": "b5_replay", **row}, sort_keys=True), flush=True)
+emit = emitter("b5_replay")
 
 
 def baseline(actions) -> tuple[float, float, float]:

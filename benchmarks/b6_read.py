@@ -13,7 +13,6 @@ Prints one JSON line per measurement, then the results (medians) last.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
@@ -25,13 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mcap.reader import make_reader  # noqa: E402
 from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 
+from benchmarks._common import emitter  # noqa: E402
 from levr_log.capture.cameras.encoding import decode_image  # noqa: E402
 from levr_log.log import SessionReader  # noqa: E402
 from tests.fixtures.sessions import build_session  # noqa: E402
 
-
-def emit(**row) -> None:
-    print(json.dumps({"bench": "b6_read", **row}, sort_keys=True), flush=True)
+emit = emitter("b6_read")
 
 
 def levr_read(path: Path, pixels: bool) -> int:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -13,14 +12,10 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from tests.fixtures.net import free_port
+
 LEVR = [sys.executable, "-m", "levr_log.cli"]
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONUNBUFFERED": "1"}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run_levr(*args: str, timeout: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from levr_log.log.pb import levr_pb2 as pb
 from tests.fixtures.sessions import build_session
 
 CAMERAS = ("overhead", "third_person", "wrist")
@@ -55,6 +54,3 @@ def levr(*args: str, env: dict | None = None, timeout: float = 600) -> subproces
     e = {**os.environ, "HF_HUB_OFFLINE": "1", **(env or {})}
     return subprocess.run([sys.executable, "-m", "levr_log.cli", *args], capture_output=True, text=True,
                           timeout=timeout, env=e)
-
-
-K = pb.SessionEvent

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import http.server
-import socket
 import threading
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from levr_log.export import ExportRequest, export
 from levr_log.export.hub import PushError, push_to_hub
+from tests.fixtures.net import free_port
 
 from .conftest import levr
 
@@ -132,14 +132,8 @@ def test_offline_push_fails_in_one_sentence_and_keeps_the_dataset(dataset_root):
     assert LeRobotDataset(REPO, root=dataset_root, video_backend="pyav").num_episodes == 1
 
 
-def _closed_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_unreachable_hub_fails_in_one_sentence(dataset_root):
-    env = {"HF_HUB_OFFLINE": "0", "HF_ENDPOINT": f"http://127.0.0.1:{_closed_port()}", "HF_TOKEN": "hf_fake",
+    env = {"HF_HUB_OFFLINE": "0", "HF_ENDPOINT": f"http://127.0.0.1:{free_port()}", "HF_TOKEN": "hf_fake",
            "HF_HUB_ETAG_TIMEOUT": "2", "HF_HUB_DOWNLOAD_TIMEOUT": "2"}
     res = levr("export", "--repo-id", REPO, "--root", str(dataset_root), "--push-to-hub", env=env, timeout=180)
     assert res.returncode == 2, res.stderr

@@ -15,15 +15,10 @@ import pytest
 
 from levr_log.capture.sim_quest.motion import orange_cube
 from levr_log.capture.sim_quest.stream import DIALECTS, SimQuestConfig, stream_motion
+from tests.fixtures.net import free_port
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "HF_HUB_DISABLE_TELEMETRY": "1"}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_port(port: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> None:

@@ -14,13 +14,6 @@ def reference():
 
 
 @pytest.fixture
-def sim_server():
-    s = build_server("sim", port=0).start()
-    yield s
-    s.close()
-
-
-@pytest.fixture
 def fast_server():
     s = build_server("sim", port=0, realtime=False).start()
     yield s

@@ -13,6 +13,7 @@ import pytest
 
 from levr_log.models import franka, xhand
 from levr_log.robot import InvalidTarget, RobotClient, RobotError, RobotRefused
+from tests.fixtures.net import free_port
 
 
 def wait_until(pred, timeout_s: float = 5.0, every_s: float = 0.01) -> bool:
@@ -154,7 +155,7 @@ def test_subscription_streams_every_tick_at_the_rate(sim_server):
 
 
 def test_client_against_the_cli_server(tmp_path):
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "levr_log.cli", "serve-robot", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -169,11 +170,3 @@ def test_client_against_the_cli_server(tmp_path):
         out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
     assert "controlled stop" in out
-
-
-def _free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port

@@ -14,6 +14,7 @@ from levr_log.log import SessionReader, topics
 from levr_log.models import franka
 from levr_log.robot import RobotClient, build_server
 from levr_log.robot import protocol as P
+from tests.fixtures.net import free_port
 from tests.robot.lines import Raw
 
 HOME = np.array(franka.Q_HOME_RAD)
@@ -218,7 +219,7 @@ def test_slow_stream_reader_never_blocks_the_loop(sim_server):
 
 def test_sigterm_stops_under_control_and_finishes_the_log(tmp_path):
     log = tmp_path / "state.mcap"
-    port = __import__("tests.robot.test_client", fromlist=["_free_port"])._free_port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "levr_log.cli", "serve-robot", "--port", str(port),
                              "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
