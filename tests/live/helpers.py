@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import numpy as np
 from levr_log.capture.quest.server import QuestServerConfig
 from levr_log.capture.sim_quest.stream import DIALECTS, SimQuestConfig, stream_motion
 from levr_log.live import TeleopConfig, run_teleop
-from levr_log.log import SessionReader, topics
+from levr_log.log import SessionReader
 
 
 @dataclass
@@ -78,13 +77,4 @@ def positions(path: Path, topic: str) -> np.ndarray:
     return np.array([list(m.position) for _, m in read(path, topic)])
 
 
-def wait_for(pred, timeout_s: float = 10.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
-
-
-__all__ = ["LiveRun", "positions", "read", "run_live", "topics", "wait_for"]
+__all__ = ["LiveRun", "positions", "read", "run_live"]

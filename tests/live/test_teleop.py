@@ -3,7 +3,6 @@ of the recording reproduces the actions sent live, clutch and re-anchoring inclu
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import time
@@ -13,28 +12,15 @@ import pytest
 
 from levr_log.capture.sim_quest import hand as H
 from levr_log.capture.sim_quest.motion import Keyframe, Motion, orange_cube
+from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget import load_params, retarget_session
 from levr_log.robot import build_server
-from tests.live.helpers import positions, read, run_live, topics
+from tests.fixtures.net import free_port
+from tests.live.helpers import positions, read, run_live
 
 LEVR = [sys.executable, "-m", "levr_log.cli"]
 EV = pb.SessionEvent
-
-
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
-
-
-@pytest.fixture
-def sim_server():
-    s = build_server("sim", port=0).start()
-    yield s
-    s.close()
 
 
 def same_params(session, derived) -> None:
@@ -233,9 +219,9 @@ def test_teleop_without_a_robot_is_one_sentence(tmp_path):
 def test_fist_released_while_the_key_holds_keeps_the_clutch(tmp_path, sim_server):
     """Fist and key are one clutch: opening the fist while the key is still down moves nothing."""
     def hold_key(teleop):
-        time.sleep(0.9)
-        teleop.set_key_clutch(True)  # before the fist (1.1–1.9 s) and released after it
-        time.sleep(1.5)
+        time.sleep(0.5)
+        teleop.set_key_clutch(True)  # well before the fist (1.1–1.9 s) and released well after it
+        time.sleep(2.1)
         teleop.set_key_clutch(False)
 
     run = run_live(tmp_path / "overlap.mcap", sim_server.port, clutch_motion(), seconds=3.5, dialect="legacy",
@@ -247,5 +233,5 @@ def test_fist_released_while_the_key_holds_keeps_the_clutch(tmp_path, sim_server
     holds = [m.hold for _, m in read(run.out, topics.RETARGET_ARM)]
     first, last = holds.index(pb.HOLD_CLUTCH), len(holds) - 1 - holds[::-1].index(pb.HOLD_CLUTCH)
     assert all(h == pb.HOLD_CLUTCH for h in holds[first:last + 1])  # one unbroken clutch
-    assert last - first > 80  # ~1.5 s at 70 Hz
+    assert last - first > 100  # ~2.1 s at 70 Hz
     assert_offline_equals_live(run.out, tmp_path)
