@@ -79,7 +79,7 @@ class Teleop:
         self._cv = threading.Condition()
         self._closing = False
         self._sender: threading.Thread | None = None
-        self._arm_state: tuple[int, np.ndarray] | None = None  # (mono_ns, q) from the state stream
+        self._arm_state: tuple[int, pb.JointState] | None = None  # (mono_ns, msg) from the state stream
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_key_clutch(self, engaged: bool) -> None:
@@ -94,7 +94,7 @@ class Teleop:
 
     def tap(self, topic: str, msg: Message, mono_ns: int) -> None:
         if topic == topics.ROBOT_ARM_STATE:
-            self._arm_state = (mono_ns, np.asarray(msg.position, dtype=float))
+            self._arm_state = (mono_ns, msg)  # converted only when an anchor needs it (1 kHz here)
             return
         if topic not in (topics.VR_RIGHT_HAND, topics.VR_LEFT_HAND) or self.recorder is None:
             return
@@ -128,7 +128,7 @@ class Teleop:
     def _anchor(self, mono_ns: int, why: str) -> None:
         state = self._arm_state
         if state is not None and 0 <= mono_ns - state[0] < STATE_FRESH_NS:
-            q = state[1]  # the measured arm from the 1 kHz stream: no round trip
+            q = np.asarray(state[1].position, dtype=float)  # the measured arm from the stream: no round trip
         else:
             try:
                 with self._client_lock:
