@@ -11,37 +11,31 @@ import os
 from collections.abc import Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 
-import cv2
 import numpy as np
 
 from levr_log.errors import UserError
 from levr_log.log import LogFile
-
-_RAW_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}
+from levr_log.viz.images import RAW_CHANNELS, decode_rgb
 
 
 def decode_image(msg, where: str = "") -> np.ndarray:
-    """RGB uint8 [H, W, 3] from a foxglove CompressedImage or RawImage."""
+    """RGB uint8 [H, W, 3] from a foxglove CompressedImage or RawImage (`levr_log.viz.images`), or a
+    one-sentence UserError."""
     if hasattr(msg, "format"):  # CompressedImage
-        buf = np.frombuffer(msg.data, np.uint8)
-        img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+        img = decode_rgb("CompressedImage", msg) if msg.data else None
         if img is None:
             raise UserError(f"{where}: a {msg.format or 'compressed'} frame could not be decoded")
-        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    enc = msg.encoding.lower()
-    ch = _RAW_CHANNELS.get(enc)
+        return img
+    ch = RAW_CHANNELS.get(msg.encoding.lower())
     if ch is None:
         raise UserError(f"{where}: raw image encoding {msg.encoding!r} is not supported (use rgb8, bgr8, mono8)")
-    row = msg.step or msg.width * ch
-    data = np.frombuffer(msg.data, np.uint8)
-    if data.size < row * msg.height:
-        raise UserError(f"{where}: a raw frame holds {data.size} bytes, expected {row * msg.height}")
-    img = data[: row * msg.height].reshape(msg.height, row)[:, : msg.width * ch].reshape(msg.height, msg.width, ch)
-    if enc.startswith("bgr"):
-        img = img[..., 2::-1]
-    elif ch == 1:
-        img = np.repeat(img, 3, axis=2)
-    return np.ascontiguousarray(img[..., :3])
+    need = (msg.step or msg.width * ch) * msg.height
+    if len(msg.data) < need:
+        raise UserError(f"{where}: a raw frame holds {len(msg.data)} bytes, expected {need}")
+    img = decode_rgb("RawImage", msg)
+    if img is None:
+        raise UserError(f"{where}: a raw frame is {msg.width}×{msg.height} pixels")
+    return img
 
 
 def iter_tick_frames(

@@ -21,6 +21,7 @@ import numpy as np
 from levr_log.export import operator
 from levr_log.export.plan import EpisodePlan
 from levr_log.export.streams import ARM_NAMES, HAND_NAMES
+from levr_log.viz.geometry import T_base_vr, points_to_base
 
 IMAGE_NAMES = ["height", "width", "channels"]
 
@@ -66,12 +67,11 @@ class Preset:
             "observation.state": np.concatenate([v[c] for c in self.state_columns], axis=1),
         }
         if self.operator_features:
-            R_cal, t = plan.calibration if plan.calibration is not None else (None, np.zeros(3))
-            A = operator.calibration_A(R_cal)
+            A, t = T_base_vr(*(plan.calibration or ()))
             for side in sides:
                 pre = f"tracking.{side}"
                 valid = v[f"{pre}.valid"]
-                p = operator.p_base(v[f"{pre}.p_unity"], A, t)
+                p = points_to_base(v[f"{pre}.p_unity"], A, t)
                 q = operator.q_base(v[f"{pre}.q_unity"], A)
                 lm = operator.landmarks_base(v[f"{pre}.p_unity"], v[f"{pre}.q_unity"],
                                              v[f"{pre}.landmarks"].reshape(-1, 21, 3), A, t)

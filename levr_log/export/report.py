@@ -17,9 +17,6 @@ class Reporter:
     def close(self) -> None: ...
 
 
-NullReporter = Reporter
-
-
 class RichReporter(Reporter):
     """Bars on the terminal (levr_log.ui.progress: silent when stdout is not a terminal)."""
 

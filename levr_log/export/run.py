@@ -36,7 +36,8 @@ from levr_log.export import provenance
 from levr_log.export.episodes import windows
 from levr_log.export.plan import EpisodePlan, EpisodeRefused, FeatureReport, Rules, plan_episode
 from levr_log.export.presets import PRESETS
-from levr_log.export.report import NullReporter, Reporter
+from levr_log.export.report import Reporter
+from levr_log.export.retarget_bridge import params_identity
 from levr_log.export.streams import ACTION_SOURCES, derived_source_hash, load_session
 from levr_log.export.workers import Workers
 from levr_log.export.writer import CameraSource, Encoding, ShardJob, quiet_codecs
@@ -123,9 +124,10 @@ class ExportResult:
 
 def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult:
     """Run a whole export (see the module docstring); raises UserError subclasses on bad input."""
-    rep = reporter or NullReporter()
+    rep = reporter or Reporter()
     t0, c0 = time.perf_counter(), _cpu_s()
     _check_request(req)
+    params = params_identity(req.params) if req.params is not None else None  # a bad file says so now
     rules = req.rules or Rules(fps=req.fps)
     partial = req.partial
     if partial.exists() and not req.resume:
@@ -141,7 +143,7 @@ def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult
     (partial / "INCOMPLETE").write_text(INCOMPLETE_NOTE)
     try:
         with graceful_signals():
-            return _run(req, rules, partial, rep, t0, c0)
+            return _run(req, rules, partial, rep, t0, c0, params)
     except UserError:
         if fresh and not any((partial / "shards").glob("*.done")):
             shutil.rmtree(partial, ignore_errors=True)  # nothing worth resuming: leave no trace
@@ -156,17 +158,18 @@ def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult
         rep.close()
 
 
-def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: float, c0: float) -> ExportResult:
+def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: float, c0: float,
+         params: dict[str, str] | None) -> ExportResult:
     preset = PRESETS[req.preset]
-    derived = _pair_derived(req.sessions, req.retargeted)
-    scan_args = [(i, Path(s), derived.get(i, ()), req, rules, partial) for i, s in enumerate(req.sessions)]
+    derived, sha256 = _pair_derived(req.sessions, req.retargeted)
+    scan_args = [(i, Path(s), derived.get(i, ()), sha256, req, rules, partial) for i, s in enumerate(req.sessions)]
     with Workers(req.workers, len(scan_args)) as pool:
-        result = _run_with(req, rules, partial, rep, t0, c0, preset, scan_args, pool)
+        result = _run_with(req, rules, partial, rep, params, preset, scan_args, pool)
     result.wall_s, result.cpu_s = time.perf_counter() - t0, _cpu_s() - c0  # workers reaped: their CPU counts
     return result
 
 
-def _run_with(req, rules, partial, rep, t0, c0, preset, scan_args, pool: Workers) -> ExportResult:
+def _run_with(req, rules, partial, rep, params, preset, scan_args, pool: Workers) -> ExportResult:
     rep.phase("scanning sessions", len(scan_args))
     scans = pool.map(_scan_one, scan_args, rep)
     refused = [r for s in scans for r in s.refused]
@@ -192,7 +195,7 @@ def _run_with(req, rules, partial, rep, t0, c0, preset, scan_args, pool: Workers
     fingerprint = provenance.digest({
         "sessions": [s.sha256 for s in scans], "preset": preset.name, "rules": rules.as_dict(),
         "encoding": req.encoding.as_dict(), "actions": req.actions, "task": req.task, "repo_id": req.repo_id,
-        "skip_invalid": req.skip_invalid, "params": _params_identity(req.params)["hash"] if req.params else "",
+        "skip_invalid": req.skip_invalid, "params": params["hash"] if params else "",
         "features": features, "levr": _levr_version(),
     })
     _check_state(partial, fingerprint)
@@ -215,20 +218,20 @@ def _run_with(req, rules, partial, rep, t0, c0, preset, scan_args, pool: Workers
     ]
     rep.phase("merging and validating", 1)
     merged = partial / "merged"
-    record = _provenance(req, rules, preset.name, scans, episodes, refused, fingerprint)
+    record = _provenance(req, rules, preset.name, scans, episodes, refused, fingerprint, params)
     report = pool.call(_finish, ([j.root for j in jobs], req.repo_id, merged, record, [e.frames for e in episodes]))
     rep.advance(1)
     _promote(merged, req.root, partial)
     return ExportResult(
         root=req.root, repo_id=req.repo_id, episodes=episodes, refused=refused, frames=sum(e.frames for e in episodes),
-        wall_s=time.perf_counter() - t0, cpu_s=_cpu_s() - c0, bytes=_size(req.root),
+        wall_s=0.0, cpu_s=0.0, bytes=_size(req.root),  # the times are set by _run, once the workers are reaped
         videos_checked=report.videos_checked, resumed_shards=resumed,
     )
 
 
 # -- scanning -------------------------------------------------------------------------------------
 def _scan_one(args) -> SessionScan:
-    index, session, derived, req, rules, partial = args
+    index, session, derived, sha256, req, rules, partial = args
     preset = PRESETS[req.preset]
     with LogFile(session) as lf:
         has_retarget = topics.RETARGET_ARM in lf.topics
@@ -236,7 +239,7 @@ def _scan_one(args) -> SessionScan:
         from levr_log.export.retarget_bridge import retarget_to_file
 
         derived = (retarget_to_file(session, req.params, partial / "derived" / f"{index:04d}-{session.stem}.retarget.mcap"),)
-    s = load_session(session, derived, action_source=req.actions)
+    s = load_session(session, derived, action_source=req.actions, sha256=sha256)
     sides = tuple(sorted(s.tracking)) or ("right",)
     episodes, refused = [], []
     wins = windows(s.events, s.start_ns, s.end_ns)
@@ -270,29 +273,32 @@ def _cams(c: dict[str, tuple[int, int]]) -> str:
     return ", ".join(f"{k} {w}×{h}" for k, (h, w) in sorted(c.items())) or "no cameras"
 
 
-def _pair_derived(sessions: Sequence[Path], derived: Sequence[Path]) -> dict[int, tuple[Path, ...]]:
-    """Derived file(s) for each session: by the source hash they record, else one per session in order."""
+def _pair_derived(
+    sessions: Sequence[Path], derived: Sequence[Path]
+) -> tuple[dict[int, tuple[Path, ...]], dict[str, str]]:
+    """Derived file(s) for each session: by the source hash they record, else one per session in order.
+
+    Also returns the session hashes pairing computed (`str(path)` → sha256), so no file is hashed twice."""
     if not derived:
-        return {}
+        return {}, {}
+    sources = {}
     for d in derived:
-        LogFile(d).close()  # a missing or broken file says so now, in one sentence
-    hashes = {}
-    for d in derived:
-        with LogFile(d) as lf:
-            hashes[Path(d)] = derived_source_hash(lf.metadata())
-    if all(hashes.values()):
-        by_hash = {file_sha256(s): i for i, s in enumerate(sessions)}
+        with LogFile(d) as lf:  # a missing or broken file says so now, in one sentence
+            sources[Path(d)] = derived_source_hash(lf.metadata())
+    if all(sources.values()):
+        hashes = [file_sha256(s) for s in sessions]
+        by_hash = {h: i for i, h in enumerate(hashes)}
         out: dict[int, list[Path]] = {}
-        for d, h in hashes.items():
+        for d, h in sources.items():
             if h not in by_hash:
                 raise UserError(f"{d} was derived from a session that is not among the inputs (source sha256 {h[:12]}…)")
             out.setdefault(by_hash[h], []).append(d)
-        return {i: tuple(v) for i, v in out.items()}
+        return {i: tuple(v) for i, v in out.items()}, {str(Path(s)): h for s, h in zip(sessions, hashes, strict=True)}
     if len(derived) != len(sessions):
         raise UserError(
             f"{len(derived)} --retargeted file(s) for {len(sessions)} session(s): give one per session, in the same order"
         )
-    return {i: (Path(d),) for i, d in enumerate(derived)}
+    return {i: (Path(d),) for i, d in enumerate(derived)}, {}
 
 
 # -- shards ---------------------------------------------------------------------------------------
@@ -368,7 +374,7 @@ def _canonical_stats(root: Path) -> None:
     path.write_text(json.dumps(json.loads(path.read_text()), indent=4, sort_keys=True))
 
 
-def _provenance(req, rules, preset, scans, episodes, refused, fingerprint) -> dict:
+def _provenance(req, rules, preset, scans, episodes, refused, fingerprint, params) -> dict:
     from levr_log.log.metadata import DERIVED_METADATA
 
     return {
@@ -379,7 +385,7 @@ def _provenance(req, rules, preset, scans, episodes, refused, fingerprint) -> di
         "encoding": req.encoding.as_dict(),
         "actions": {"source": req.actions, "topics": ["/retarget/arm", "/retarget/hand"] if req.actions == "retarget"
                     else ["/robot/arm/command", "/robot/hand/command"]},
-        "retarget_params": None if not req.params else {"spec": Path(req.params).name, **_params_identity(req.params)},
+        "retarget_params": None if not params else {"spec": Path(req.params).name, **params},
         "sessions": [
             {"file": s.session.name, "sha256": s.sha256.get(str(s.session), ""), "hand_effort_unit": s.effort_unit,
              "derived": [{"file": d.name, "sha256": s.sha256.get(str(d), ""), "metadata": m.get(DERIVED_METADATA, {})}
@@ -418,16 +424,6 @@ def _check_request(req: ExportRequest) -> None:
         raise UserError("the same session file is given twice")
     for s in req.sessions:
         LogFile(s).close()
-    if req.params is not None:
-        from levr_log.export.retarget_bridge import params_identity
-
-        params_identity(req.params)  # a bad file says so now, before any work
-
-
-def _params_identity(params: str | Path) -> dict[str, str]:
-    from levr_log.export.retarget_bridge import params_identity
-
-    return params_identity(params)
 
 
 def _cpu_s() -> float:

@@ -14,7 +14,7 @@ were produced — the command "in force" at a tick is the last one produced befo
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,9 +35,8 @@ ACTION_SOURCES = ("retarget", "commands")
 
 @dataclass
 class JointSeries:
-    """A joint group over time, columns in `names` order."""
+    """A joint group over time, columns in `ARM_NAMES` / `HAND_NAMES` order."""
 
-    names: tuple[str, ...]
     t_ns: np.ndarray  # int64 [n], sorted
     position: np.ndarray  # float64 [n, d]
     velocity: np.ndarray | None = None  # float64 [n, d]
@@ -50,7 +49,6 @@ class JointSeries:
 class TrackingSeries:
     """One hand's tracking packets (Unity world frame, as sent)."""
 
-    side: str
     t_ns: np.ndarray  # int64 [n]
     p_wrist_unity: np.ndarray  # float64 [n, 3]; NaN when the packet had no wrist
     q_wrist_unity: np.ndarray  # float64 [n, 4] (x, y, z, w)
@@ -65,13 +63,11 @@ class CameraIndex:
     log_t_ns: np.ndarray  # int64 [n] the same frames' log times: what identifies a frame in the file
     height: int
     width: int
-    fmt: str  # "png", "jpeg", … or "raw:<encoding>"
 
 
 @dataclass
 class SessionStreams:
     path: Path
-    derived: tuple[Path, ...]
     start_ns: int
     end_ns: int
     events: list[tuple[int, int, str]]
@@ -161,15 +157,14 @@ class _Joints:
             return self._columns(rows)[order] if rows else None
 
         ee = np.asarray(self.ee, np.float64)[order] if self.ee else None
-        return JointSeries(self.names, t[order], stack(self.pos), stack(self.vel), stack(self.eff), ee, self.unit)
+        return JointSeries(t[order], stack(self.pos), stack(self.vel), stack(self.eff), ee, self.unit)
 
 
 _NAN63 = [float("nan")] * 63
 
 
 class _Tracking:
-    def __init__(self, side: str) -> None:
-        self.side = side
+    def __init__(self) -> None:
         self.t: list[int] = []
         self.p: list[tuple[float, float, float]] = []
         self.q: list[tuple[float, float, float, float]] = []
@@ -192,7 +187,7 @@ class _Tracking:
         t = np.asarray(self.t, np.int64)
         o = np.argsort(t, kind="stable")
         lm = np.asarray(self.lm, np.float64).reshape(-1, 21, 3)
-        return TrackingSeries(self.side, t[o], np.asarray(self.p)[o], np.asarray(self.q)[o], lm[o])
+        return TrackingSeries(t[o], np.asarray(self.p)[o], np.asarray(self.q)[o], lm[o])
 
 
 def load_session(
@@ -200,12 +195,13 @@ def load_session(
     derived: Sequence[str | os.PathLike[str]] = (),
     *,
     action_source: str = "retarget",
-    hash_files: bool = True,
+    sha256: Mapping[str, str] | None = None,
 ) -> SessionStreams:
     """Read one session (and its derived retargeting files) into arrays.
 
     When derived files are given, `/retarget/*` come only from them (a live session may carry its
-    own, and two sets of actions must never be interleaved).
+    own, and two sets of actions must never be interleaved). `sha256` holds content hashes the
+    caller already computed (`str(path)` → hex digest); every other file is hashed here.
     """
     if action_source not in ACTION_SOURCES:
         raise UserError(f"actions must come from one of {', '.join(ACTION_SOURCES)}, not {action_source!r}")
@@ -215,7 +211,7 @@ def load_session(
     hand_state = _Joints(HAND_NAMES, topics.ROBOT_HAND_STATE, path)
     arm_act = _Joints(ARM_NAMES, topics.RETARGET_ARM if action_source == "retarget" else topics.ROBOT_ARM_COMMAND, path)
     hand_act = _Joints(HAND_NAMES, topics.RETARGET_HAND if action_source == "retarget" else topics.ROBOT_HAND_COMMAND, path)
-    tracking = {side: _Tracking(side) for side in topics.HAND_TOPICS}
+    tracking = {side: _Tracking() for side in topics.HAND_TOPICS}
     side_of = {t: s for s, t in topics.HAND_TOPICS.items()}
     cam_times: dict[str, list[int]] = {}
     cam_log: dict[str, list[int]] = {}
@@ -277,14 +273,12 @@ def load_session(
         if np.unique(log_t).size != log_t.size:
             raise UserError(f"{path}: camera {name} has two frames with the same log time; levr cannot tell them apart")
         order = np.lexsort((log_t, t))
-        h, w, fmt = _frame_shape(cam_first[name][1].msg, path, name)
-        cameras[name] = CameraIndex(name, topics.camera_image(name), t[order], log_t[order], h, w, fmt)
-    sha = {}
-    if hash_files:
-        sha = {str(f): file_sha256(f) for f, _ in files}
+        h, w = _frame_shape(cam_first[name][1].msg, path, name)
+        cameras[name] = CameraIndex(name, topics.camera_image(name), t[order], log_t[order], h, w)
+    known = sha256 or {}
+    sha = {str(f): known.get(str(f)) or file_sha256(f) for f, _ in files}
     return SessionStreams(
         path=path,
-        derived=derived_paths,
         start_ns=start_ns,
         end_ns=end_ns,
         events=events,
@@ -302,16 +296,14 @@ def load_session(
     )
 
 
-def _frame_shape(msg, path: Path, name: str) -> tuple[int, int, str]:
+def _frame_shape(msg, path: Path, name: str) -> tuple[int, int]:
     from levr_log.export.frames import decode_image
 
     img = decode_image(msg, where=f"{path}: camera {name}")
-    fmt = msg.format.lower() if hasattr(msg, "format") else f"raw:{msg.encoding}"
-    return int(img.shape[0]), int(img.shape[1]), fmt
+    return int(img.shape[0]), int(img.shape[1])
 
 
 def derived_source_hash(meta: dict[str, dict[str, str]]) -> str:
     """The content hash of the session a derived file was computed from, if it says."""
-    rec = meta.get(DERIVED_METADATA, {})
-    return rec.get("source_sha256", "") or rec.get("source_hash", "")
+    return meta.get(DERIVED_METADATA, {}).get("source_sha256", "")
 

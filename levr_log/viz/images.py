@@ -6,13 +6,13 @@ import cv2
 import numpy as np
 from google.protobuf.message import Message
 
-_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}
+RAW_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}
 
 
 def raw_to_array(msg: Message) -> np.ndarray | None:
     """A foxglove.RawImage as (H, W, C) RGB(A) or (H, W) mono uint8; None for encodings not handled."""
     enc = msg.encoding.lower()
-    channels = _CHANNELS.get(enc)
+    channels = RAW_CHANNELS.get(enc)
     if channels is None or msg.height == 0 or msg.width == 0:
         return None
     step = msg.step or msg.width * channels
