@@ -12,6 +12,10 @@ from pathlib import Path
 
 SESSION_METADATA = "levr.session"
 DERIVED_METADATA = "levr.derived"
+# What `levr render` should draw for a sim session: the camera views asked for at capture.
+RENDER_METADATA = "levr.render"
+# The MJCF a sim session's robot server ran (what `levr render` draws the logged state with).
+SCENE_ATTACHMENT = "scene.xml"
 
 
 def session_metadata(

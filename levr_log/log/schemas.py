@@ -31,6 +31,7 @@ MESSAGE_CLASSES: dict[str, type[Message]] = {
         pb.HandRetarget,
         pb.SessionEvent,
         pb.CaptureStats,
+        pb.SimState,
         CompressedImage,
         RawImage,
         CameraCalibration,

@@ -35,6 +35,8 @@ SESSION_EVENTS = "/session/events"
 CAPTURE_STATS = "/capture/stats"
 # ROS 2 std_msgs/String (CDR) — the only way Rerun picks up a URDF from an MCAP file.
 ROBOT_DESCRIPTION = "/robot_description"
+# A sim robot server's whole scene state (every joint and free body) with its simulated time.
+SIM_STATE = "/sim/state"
 
 HAND_TOPICS = {"left": VR_LEFT_HAND, "right": VR_RIGHT_HAND}
 
@@ -80,6 +82,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(TF, _n(FrameTransforms), "moving frames"),
     TopicSpec(SESSION_EVENTS, _n(pb.SessionEvent), "start/stop, task, outcome, notes, clutch"),
     TopicSpec(CAPTURE_STATS, _n(pb.CaptureStats), "cumulative capture counters (drops, rejects)"),
+    TopicSpec(SIM_STATE, _n(pb.SimState), "the sim scene's full state per control tick, sim + host clocks"),
     TopicSpec(ROBOT_DESCRIPTION, ("std_msgs/msg/String",), "URDF for viewers (ROS 2 String, CDR)"),
 )
 

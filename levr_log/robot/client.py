@@ -250,6 +250,11 @@ class RobotClient:
     def sim_qpos(self) -> np.ndarray:
         return self._parse(P.parse_sim_qpos, self.request("SIM_QPOS"))
 
+    def sim_scene(self) -> str:
+        """The MJCF a sim backend runs (so its state can be rendered elsewhere)."""
+        self._need(P.SIM_CAP, "send its sim scene (it is not a sim backend)")
+        return self._parse(P.parse_sim_scene, self.request("SIM_SCENE"))
+
     def subscribe(self, rate_hz: float) -> Subscription:
         """State samples at `rate_hz` on a connection of their own (polled on a reference server)."""
         return Subscription(self, rate_hz)

@@ -22,7 +22,7 @@ import numpy as np
 from levr_log.robot.backends.base import Backend, Reading
 from levr_log.robot.bridge import Bridge
 from levr_log.robot.limits import MOVE_TO_START_SCALE, JointLimits
-from levr_log.robot.protocol import StreamSample
+from levr_log.robot.protocol import SimSample, StreamSample
 
 WATCHDOG_S = 0.5
 _RESYNC_BEHIND_NS = 100_000_000  # further behind than this, real time is re-anchored, not chased
@@ -38,6 +38,7 @@ class Tick:
     dq_sp: np.ndarray
     hand_q_sp: np.ndarray
     hand_dq_sp: np.ndarray
+    sim: SimSample | None = None  # the whole scene, for simulated backends
 
 
 @dataclass(frozen=True)
@@ -271,10 +272,12 @@ class ControlLoop:
     def _publish(self, r: Reading) -> Tick:
         self._reading = r
         sample = StreamSample(self.tick, r.t_ns, r.q, r.dq, r.tau, r.T_base_ee, r.hand_q, r.hand_dq, r.hand_effort)
-        tick = Tick(sample, self.arm.q, self.arm.dq, self.hand.q, self.hand.dq)
-        self._latest = tick
+        sim = None
         if self.backend.simulated:
             self._qpos = self.backend.sim_qpos()
+            sim = SimSample(self.tick, self.backend.sim_time_ns(), r.t_ns, time.monotonic_ns(), self._qpos)
+        tick = Tick(sample, self.arm.q, self.arm.dq, self.hand.q, self.hand.dq, sim)
+        self._latest = tick
         for sink in self.sinks:
             sink(tick)
         return tick

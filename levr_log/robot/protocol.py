@@ -20,10 +20,11 @@ UNKNOWN = "Unknown command"  # the reference server's exact text, which clients 
 # Requests with the number of floats they carry ("arm", "hand", "all" resolve at parse time).
 REFERENCE_COMMANDS = ("GET_STATE", "SET_POSITION", "MOVE_TO_START", "STOP", "DISCONNECT")
 EXTENSION_COMMANDS = (
-    "HELLO", "AUTH", "LIMITS", "GET_HAND_STATE", "SET_HAND", "SET_ALL", "SIM_QPOS", "SUBSCRIBE",
+    "HELLO", "AUTH", "LIMITS", "GET_HAND_STATE", "SET_HAND", "SET_ALL", "SIM_QPOS", "SIM_SCENE", "SUBSCRIBE",
     "UNSUBSCRIBE",
 )
 CAPS = ("hand", "stream", "limits", "all")
+SIM_CAP = "sim"  # a simulated backend: SIM_QPOS, SIM_SCENE and SIM lines in a subscription
 
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
@@ -93,6 +94,20 @@ class StreamSample:
     @property
     def hand(self) -> HandState:
         return HandState(self.hand_q, self.hand_dq, self.hand_effort)
+
+
+@dataclass(slots=True)
+class SimSample:
+    """The whole sim scene at one tick: what a SIM line carries (a subscription with a sim rate)."""
+
+    tick: int
+    sim_ns: int  # simulated time since the scene's reset
+    t_ns: int  # the control loop's clock (the STREAM lines' t_ns)
+    host_ns: int  # the server host's monotonic clock when the loop stepped this tick
+    qpos: np.ndarray  # (nq,) MuJoCo qpos of the scene
+
+    def line(self) -> str:
+        return f"SIM {self.tick} {self.sim_ns} {self.t_ns} {self.host_ns} {self.qpos.size} " + fmt(self.qpos)
 
 
 @dataclass(frozen=True)
@@ -168,6 +183,32 @@ def sim_qpos_line(qpos: np.ndarray) -> str:
     return f"SIM_QPOS {len(qpos)} " + fmt(qpos)
 
 
+def sim_scene_line(xml: str) -> str:
+    """`SIM_SCENE <sha256> <base64 of the MJCF>`: one line however long the scene is."""
+    import base64
+    import hashlib
+
+    data = xml.encode("utf-8")
+    return f"SIM_SCENE {hashlib.sha256(data).hexdigest()} {base64.b64encode(data).decode('ascii')}"
+
+
+def parse_sim_scene(line: str) -> str:
+    import base64
+    import binascii
+    import hashlib
+
+    tokens = line.split()
+    if len(tokens) != 3 or tokens[0] != "SIM_SCENE":
+        raise ProtocolError(f"expected a SIM_SCENE line, got {_show(line[:40])}")
+    try:
+        data = base64.b64decode(tokens[2], validate=True)
+    except (binascii.Error, ValueError):
+        raise ProtocolError("SIM_SCENE is not base64") from None
+    if hashlib.sha256(data).hexdigest() != tokens[1]:
+        raise ProtocolError("SIM_SCENE does not match its sha256")
+    return data.decode("utf-8", errors="replace")
+
+
 # -- parsing ------------------------------------------------------------------------------------
 
 _DECIMAL_CHARS = re.compile(r"[0-9eE+\-. ]*")
@@ -227,12 +268,17 @@ def parse_request(line: str | bytes, hand_dof: int) -> Request:
         if len(args) != 1:
             raise ProtocolError(f"wrong count: {command} takes 1 word, got {len(args)}")
         return Request(command, text=args[0])
+    if command == "SUBSCRIBE" and len(args) == 2:
+        n = 2  # SUBSCRIBE <rate_hz> <sim_rate_hz>: SIM lines too, from a sim backend
     if len(args) != n:
         unit = "number" if n == 1 else "numbers"
-        raise ProtocolError(f"wrong count: {command} takes {n} {unit}, got {len(args)}")
+        what = "1 or 2 numbers" if command == "SUBSCRIBE" else f"{n} {unit}"
+        raise ProtocolError(f"wrong count: {command} takes {what}, got {len(args)}")
     values = parse_numbers(args)
     if command == "SUBSCRIBE" and not values[0] > 0:
         raise ProtocolError(f"bad rate: SUBSCRIBE takes a rate above 0 Hz, got {args[0]}")
+    if command == "SUBSCRIBE" and values.size == 2 and not values[1] > 0:
+        raise ProtocolError(f"bad rate: SUBSCRIBE takes a sim rate above 0 Hz, got {args[1]}")
     return Request(command, values)
 
 
@@ -282,6 +328,18 @@ def parse_stream(line: str, hand_dof: int) -> StreamSample:
     h = hand_dof
     return StreamSample(int(tokens[1]), int(tokens[2]), v[:7], v[7:14], v[14:21],
                         v[21:37].reshape(4, 4, order="F"), v[37:37 + h], v[37 + h:37 + 2 * h], v[37 + 2 * h:])
+
+
+def parse_sim(line: str) -> SimSample:
+    tokens = line.split()
+    if len(tokens) < 6 or tokens[0] != "SIM":
+        raise ProtocolError(f"expected a SIM line, got {_show(line[:40])}")
+    if not all(t.lstrip("-").isdigit() for t in tokens[1:6]):
+        raise ProtocolError(f"bad SIM header: {_show(' '.join(tokens[1:6]))}")
+    nq = int(tokens[5])
+    if len(tokens) - 6 != nq:
+        raise ProtocolError(f"wrong count: SIM says {nq} numbers, got {len(tokens) - 6}")
+    return SimSample(int(tokens[1]), int(tokens[2]), int(tokens[3]), int(tokens[4]), parse_numbers(tokens[6:]))
 
 
 def parse_hello(line: str) -> ServerInfo:

@@ -76,8 +76,9 @@ class RobotServer:
         self._accept_thread: threading.Thread | None = None
         hand_dof = loop.backend.hand_dof
         self.hand_dof = hand_dof
+        caps = set(P.CAPS) | ({P.SIM_CAP} if loop.backend.simulated else set())
         self.info = P.ServerInfo(P.PROTOCOL_VERSION, P.ARM_DOF, hand_dof, loop.backend.rate_hz,
-                                 config.backend_name, bool(config.secret), frozenset(P.CAPS))
+                                 config.backend_name, bool(config.secret), frozenset(caps))
 
     @staticmethod
     def _refuse_open_bind(host: str) -> None:
@@ -293,12 +294,23 @@ class _Connection:
             raise P.ProtocolError("not a sim backend")
         return P.sim_qpos_line(qpos)
 
+    def do_sim_scene(self, req: P.Request, recv_ns: int) -> str:
+        xml = self.loop.backend.scene_xml()
+        if xml is None:
+            raise P.ProtocolError("not a sim backend")
+        return P.sim_scene_line(xml)
+
     def do_subscribe(self, req: P.Request, recv_ns: int) -> None:
-        rate = float(req.values[0])
-        if rate > self.loop.backend.rate_hz:
-            raise P.ProtocolError(f"bad rate: at most {self.loop.backend.rate_hz:g} Hz, got {rate:g}")
+        top = self.loop.backend.rate_hz
+        rates = [float(v) for v in req.values]
+        for rate in rates:
+            if rate > top:
+                raise P.ProtocolError(f"bad rate: at most {top:g} Hz, got {rate:g}")
+        if len(rates) == 2 and not self.loop.backend.simulated:
+            raise P.ProtocolError("not a sim backend: no SIM lines to stream")
         self.send("OK")  # before the first STREAM line
-        self._stream = _Stream(self, max(1, round(self.loop.backend.rate_hz / rate)))
+        every_sim = max(1, round(top / rates[1])) if len(rates) == 2 else 0
+        self._stream = _Stream(self, max(1, round(top / rates[0])), every_sim)
         return None
 
     def do_unsubscribe(self, req: P.Request, recv_ns: int) -> str:
@@ -312,11 +324,13 @@ class _Connection:
 
 
 class _Stream:
-    """Decimated samples of the loop to one connection, on a sender thread."""
+    """Decimated samples of the loop to one connection, on a sender thread: STREAM lines every
+    `every` ticks and, from a sim backend, SIM lines (the whole scene) every `every_sim` ticks."""
 
-    def __init__(self, conn: _Connection, every: int) -> None:
+    def __init__(self, conn: _Connection, every: int, every_sim: int = 0) -> None:
         self.conn = conn
         self.every = every
+        self.every_sim = every_sim
         self.q: queue.Queue[Tick | None] = queue.Queue(maxsize=STREAM_QUEUE)
         self.loop = conn.loop
         conn.conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, STREAM_SNDBUF)
@@ -325,7 +339,8 @@ class _Stream:
         self.thread.start()
 
     def push(self, tick: Tick) -> None:
-        if tick.sample.tick % self.every == 0:
+        n = tick.sample.tick
+        if n % self.every == 0 or (self.every_sim and n % self.every_sim == 0):
             try:
                 self.q.put_nowait(tick)
             except queue.Full:
@@ -336,8 +351,14 @@ class _Stream:
             tick = self.q.get()
             if tick is None:
                 return
+            n = tick.sample.tick
+            lines = []
+            if n % self.every == 0:
+                lines.append(tick.sample.line())
+            if self.every_sim and n % self.every_sim == 0 and tick.sim is not None:
+                lines.append(tick.sim.line())
             try:
-                self.conn.send(tick.sample.line())
+                self.conn.send("\n".join(lines))
             except OSError:
                 return
 

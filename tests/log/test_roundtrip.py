@@ -49,6 +49,8 @@ def _examples() -> list[tuple[str, object]]:
                                              target_position=[1, 2, 3], target_quaternion=[0, 0, 0, 1])),
         (topics.RETARGET_HAND, pb.HandRetarget(side=pb.RIGHT, names=["k"], position=[0.4], pinch_error_mm=[1, 2, 3, 4])),
         (topics.SESSION_EVENTS, pb.SessionEvent(kind=pb.SessionEvent.TASK, text="pick the orange cube")),
+        (topics.SIM_STATE, pb.SimState(tick=12, sim_time_ns=12_000_000, device_time_ns=5_012_000_000,
+                                       qpos=[0.1, -0.2, 0.5, 1.0, 0.0, 0.0, 0.0])),
         (topics.CAPTURE_STATS, pb.CaptureStats(counters=[pb.CaptureStats.Counter(name="vr/lines", value=3)])),
         (topics.camera_image("wrist"), CompressedImage(frame_id="wrist", format="png", data=b"\x89PNG...")),
         (topics.camera_image("overhead"), RawImage(width=2, height=1, encoding="rgb8", step=6, data=bytes(6))),

@@ -113,6 +113,8 @@ def test_any_bytes_parse_or_are_a_protocol_error(raw):
     ("SET_POSITION 0 0 0 1_0 0 0 0", "not a number: '1_0'"),
     ("SET_HAND 1 2", "wrong count: SET_HAND takes 12 numbers, got 2"),
     ("SUBSCRIBE 0", "bad rate: SUBSCRIBE takes a rate above 0 Hz, got 0"),
+    ("SUBSCRIBE 100 0", "bad rate: SUBSCRIBE takes a sim rate above 0 Hz, got 0"),
+    ("SUBSCRIBE 1 2 3", "wrong count: SUBSCRIBE takes 1 or 2 numbers, got 3"),
     ("GET_STATE extra", "wrong count: GET_STATE takes 0 numbers, got 1"),
     ("get_state", "Unknown command"),
     ("", "Unknown command"),
@@ -144,3 +146,26 @@ def test_sim_qpos_round_trip():
     assert close6(P.parse_sim_qpos(P.sim_qpos_line(q)), q)
     with pytest.raises(P.ProtocolError, match="wrong count"):
         P.parse_sim_qpos("SIM_QPOS 3 1 2")
+
+
+@given(st.integers(0, 2**40), st.integers(0, 2**62), st.integers(-2**62, 2**62), st.integers(0, 2**62),
+       st.integers(0, 40).flatmap(vec))
+@settings(max_examples=50)
+def test_sim_round_trip(tick, sim_ns, t_ns, host_ns, qpos):
+    r = P.parse_sim(P.SimSample(tick, sim_ns, t_ns, host_ns, qpos).line())
+    assert (r.tick, r.sim_ns, r.t_ns, r.host_ns) == (tick, sim_ns, t_ns, host_ns) and close6(r.qpos, qpos)
+
+
+@pytest.mark.parametrize("line", ["SIM", "SIM 1 2 3 4 2 0.5", "SIM x 2 3 4 1 0.5", "SIM 1 2 3 4 1 nan", "STREAM 1 2"])
+def test_bad_sim_lines_are_protocol_errors(line):
+    with pytest.raises(P.ProtocolError):
+        P.parse_sim(line)
+
+
+def test_sim_scene_round_trip_and_integrity():
+    xml = "<mujoco>\n  <worldbody/>\n</mujoco>\n"
+    line = P.sim_scene_line(xml)
+    assert "\n" not in line and P.parse_sim_scene(line) == xml
+    tampered = line[:-4] + ("AAAA" if not line.endswith("AAAA") else "BBBB")
+    with pytest.raises(P.ProtocolError):
+        P.parse_sim_scene(tampered)

@@ -292,3 +292,32 @@ def test_franka_backend_without_franky_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "franky", None)  # as if `levr[franka]` was not installed
     with pytest.raises(UserError, match=r"needs franky, which is not installed: pip install 'levr\[franka\]'"):
         build_server("franka", port=0)
+
+
+def test_a_sim_subscription_carries_the_whole_scene_each_tick(fast_server):
+    """SUBSCRIBE <rate> <sim rate>: a SIM line after the STREAM line of the same tick, with the
+    scene's qpos, simulated time and the host time; a sim rate from a non-sim backend is refused."""
+    import socket
+
+    from levr_log.robot import RobotClient
+    from levr_log.robot import protocol as P
+
+    with RobotClient(port=fast_server.port) as c:
+        assert P.SIM_CAP in c.info.caps
+        nq = c.sim_qpos().size
+        scene = c.sim_scene()
+    assert "<mujoco" in scene and fast_server.loop.backend.model.nq == nq
+    with socket.create_connection(("127.0.0.1", fast_server.port), timeout=5) as s:
+        f = s.makefile("rwb")
+        f.write(b"SUBSCRIBE 1000 500\n")
+        f.flush()
+        assert f.readline().strip() == b"OK"
+        lines = [f.readline().decode().strip() for _ in range(60)]
+    streams = {P.parse_stream(x, 12).tick: P.parse_stream(x, 12) for x in lines if x.startswith("STREAM")}
+    sims = [P.parse_sim(x) for x in lines if x.startswith("SIM ")]
+    assert len(sims) >= 15 and all(s.tick % 2 == 0 and s.qpos.size == nq for s in sims)
+    for s in sims:
+        if s.tick in streams:
+            assert s.t_ns == streams[s.tick].t_ns and s.sim_ns == s.tick * 1_000_000
+            assert np.allclose(s.qpos[:7], streams[s.tick].q, atol=1e-6)
+    assert all(b.host_ns >= a.host_ns for a, b in zip(sims, sims[1:], strict=False))

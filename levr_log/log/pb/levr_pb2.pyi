@@ -200,6 +200,18 @@ class JointCommand(_message.Message):
     sequence: int
     def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., source: _Optional[str] = ..., recv_mono_ns: _Optional[int] = ..., parsed_mono_ns: _Optional[int] = ..., retargeted_mono_ns: _Optional[int] = ..., sent_mono_ns: _Optional[int] = ..., reply: _Optional[str] = ..., sequence: _Optional[int] = ...) -> None: ...
 
+class SimState(_message.Message):
+    __slots__ = ("tick", "sim_time_ns", "device_time_ns", "qpos")
+    TICK_FIELD_NUMBER: _ClassVar[int]
+    SIM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    DEVICE_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    QPOS_FIELD_NUMBER: _ClassVar[int]
+    tick: int
+    sim_time_ns: int
+    device_time_ns: int
+    qpos: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., device_time_ns: _Optional[int] = ..., qpos: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class ArmRetarget(_message.Message):
     __slots__ = ("names", "position", "hold", "source_log_time_ns", "target_position", "target_quaternion", "position_error_mm", "orientation_error_deg", "q7", "manipulability", "objective", "branch", "limit_hits", "clamped", "grid_search", "compute_ns")
     NAMES_FIELD_NUMBER: _ClassVar[int]

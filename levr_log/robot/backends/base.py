@@ -78,6 +78,14 @@ class Backend(ABC):
     def sim_qpos(self) -> np.ndarray | None:
         return None
 
+    def sim_time_ns(self) -> int:
+        """Simulated time since the scene's reset (simulated backends only)."""
+        return 0
+
+    def scene_xml(self) -> str | None:
+        """The MJCF a simulated backend runs (what a renderer needs to draw its state)."""
+        return None
+
     def close(self) -> None:  # noqa: B027 — most backends have nothing to release
         pass
 

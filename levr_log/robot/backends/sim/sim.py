@@ -48,8 +48,9 @@ class SimBackend(Backend):
         self.config = config or SimConfig()
         path = Path(self.config.scene) if self.config.scene else model_path("scene.xml")
         try:
-            self.model = mujoco.MjModel.from_xml_path(str(path))
-        except (ValueError, FileNotFoundError) as e:
+            self._xml = path.read_text(encoding="utf-8")
+            self.model = mujoco.MjModel.from_xml_string(self._xml)
+        except (ValueError, OSError, UnicodeDecodeError) as e:
             raise UserError(f"{path}: MuJoCo cannot load the scene ({str(e).splitlines()[0]})") from None
         self.data = mujoco.MjData(self.model)
         self.rate_hz = 1.0 / self.model.opt.timestep
@@ -124,3 +125,9 @@ class SimBackend(Backend):
 
     def sim_qpos(self) -> np.ndarray:
         return self.data.qpos.copy()
+
+    def sim_time_ns(self) -> int:
+        return round(self.data.time * 1e9)
+
+    def scene_xml(self) -> str:
+        return self._xml
