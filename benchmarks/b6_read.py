@@ -25,8 +25,8 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 
 from benchmarks._common import emitter  # noqa: E402
-from levr_log.capture.cameras.encoding import decode_image  # noqa: E402
 from levr_log.log import SessionReader  # noqa: E402
+from levr_log.log.images import decode_image  # noqa: E402
 from tests.fixtures.sessions import build_session  # noqa: E402
 
 emit = emitter("b6_read")

@@ -13,6 +13,7 @@ import numpy as np
 
 from levr_log.errors import UserError
 from levr_log.models import franka, xhand
+from levr_log.render.views import SCENE_CAMERAS, View
 from levr_log.replay.actions import Actions
 from levr_log.replay.recording import ReplayLog
 from levr_log.replay.result import ReplayResult
@@ -20,7 +21,7 @@ from levr_log.replay.tracking import TrackingAccumulator
 from levr_log.robot.backends.sim import SimBackend, SimConfig
 from levr_log.robot.control import ControlLoop
 
-CAMERAS = ("overhead", "third_person", "wrist")
+CAMERAS = SCENE_CAMERAS
 FPS = 30
 SETTLE_S = 0.5  # played after the last action so the arm can arrive
 HAND_STATE_EVERY = 10  # ticks: the hand state is logged at 100 Hz like a capture's
@@ -83,18 +84,19 @@ def replay_mujoco(
     frames = frame_ticks(n_ticks, FPS, loop.period_s) if (render or log) and cameras else np.zeros(0, np.int64)
 
     renderer = video = None
+    views = [View(c, camera=c) for c in cameras]
     rec = ReplayLog(log, actions, target="mujoco", speed=speed) if log else None
     if render or (rec and cameras):
-        from levr_log.replay.render import SceneRenderer
+        from levr_log.render import SceneRenderer, load_scene
 
-        renderer = SceneRenderer(backend.model, cameras)
+        renderer = SceneRenderer(load_scene(backend.scene_xml(), views), views)
     if render:
         from levr_log.replay.video import VideoWriter
 
-        video = VideoWriter(render, renderer.width * len(cameras), renderer.height, FPS)
+        video = VideoWriter(render, sum(v.width for v in views), views[0].height, FPS)
     if rec and renderer:
-        for c in cameras:
-            rec.calibration(renderer.calibration(c))
+        for v in views:
+            rec.calibration(renderer.calibration(v))
 
     track = TrackingAccumulator(JOINTS, n_ticks + 1)
     servo = TrackingAccumulator(JOINTS, n_ticks + 1)
@@ -115,12 +117,12 @@ def replay_mujoco(
                 if k % HAND_STATE_EVERY == 0:
                     rec.hand_state(t_s, s.hand_q, s.hand_dq, s.hand_effort, k)
             if f < len(frames) and frames[f] == k:
-                images = renderer.render(backend.data)
+                images = renderer.render(backend.data.qpos)
                 if video:
-                    video.write(np.concatenate(images, axis=1))
+                    video.write(np.concatenate([images[c] for c in cameras], axis=1))
                 if rec:
-                    for c, img in zip(cameras, images, strict=True):
-                        rec.image(t_s, c, img)
+                    for c in cameras:
+                        rec.image(t_s, c, images[c])
                 f += 1
             if 0 < k <= due[-1]:
                 measured[:7], measured[7:] = s.q, s.hand_q

@@ -109,7 +109,11 @@ class LevrFrankaXHand(Robot):
         if cfg.sim_cameras:
             from lerobot_robot_levr.sim_cameras import SimCameraRig
 
-            self._sim = SimCameraRig(cfg.sim_cameras, cfg.camera_width, cfg.camera_height)
+            try:
+                self._sim = SimCameraRig(client.sim_scene(), cfg.sim_cameras, cfg.camera_width, cfg.camera_height)
+            except (RobotError, ValueError):
+                client.close()
+                raise
         for cam in self.cameras.values():
             cam.connect()
         self.client = client
