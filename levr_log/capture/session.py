@@ -19,29 +19,22 @@ from pathlib import Path
 
 from google.protobuf.message import Message
 
-from levr_log.capture.cameras import (
-    CODECS,
-    RAW,
-    SIM_CAMERAS,
-    CameraConfig,
-    CameraRunner,
-    MujocoCameraConfig,
-    parse_camera_spec,
-    sim_camera_specs,
-)
+from levr_log.capture.cameras import CODECS, RAW, CameraConfig, CameraRunner, parse_camera_spec
 from levr_log.capture.quest import QuestServer, QuestServerConfig, adb_reverse
 from levr_log.capture.quest.pairing import DIALECT_ENUM
 from levr_log.capture.recorder import Recorder, RecorderSummary
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource
 from levr_log.errors import UserError
 from levr_log.log import SessionClock
-from levr_log.log.metadata import SESSION_METADATA, session_metadata
+from levr_log.log.metadata import RENDER_METADATA, SCENE_ATTACHMENT, SESSION_METADATA, session_metadata
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.models.paths import model_path
+from levr_log.render.views import SCENE_CAMERAS, View, scene_views
 
 CAPTURE_METADATA = "levr.capture"
 _CAMERA_START_S = 10.0
 ROBOT_URDF = "franka_xhand.urdf"
+SIM_STATE_HZ = 1000.0  # every control tick: each rendered frame is then a logged state
 
 Tap = Callable[[str, Message, int], None]
 
@@ -51,6 +44,9 @@ class CaptureConfig:
     out: Path
     task: str = ""
     cameras: list[tuple[str, CameraConfig]] = field(default_factory=list)
+    # Views of a sim server's scene: the scene's state is logged (`/sim/state`) and `levr render`
+    # draws these frames afterwards, on simulation time — nothing is rendered while recording.
+    sim_views: list[View] = field(default_factory=list)
     robot: str | None = None  # "host:port" of the robot I/O server
     duration_s: float | None = None
     quest: QuestServerConfig = field(default_factory=QuestServerConfig)
@@ -63,6 +59,7 @@ class CaptureConfig:
             "adb_reverse": self.adb_reverse, "image_codec": self.image_codec,
             "quest": dataclasses.asdict(self.quest),
             "cameras": {name: {"type": c.type, **dataclasses.asdict(c)} for name, c in self.cameras},
+            "sim_views": [v.spec() for v in self.sim_views],
         }
 
 
@@ -126,23 +123,23 @@ class Capture:
             raise UserError(f"{cfg.out} already exists; choose another --out (levr never overwrites a recording)")
         if cfg.duration_s is not None and cfg.duration_s <= 0:
             raise UserError("--duration must be positive")
+        if cfg.sim_views and not cfg.robot:
+            raise UserError("sim cameras draw a sim robot server's scene: pass --robot HOST:PORT of "
+                            "`levr serve-robot --backend sim`")
         try:
-            sim_views = []
             for name, cam in cfg.cameras:
-                if isinstance(cam, MujocoCameraConfig):
-                    if cam.robot is None and cfg.robot:
-                        cam = dataclasses.replace(cam, robot=cfg.robot)
-                    sim_views.append((name, cam))
-                else:
-                    self._sources.append(cam.make_source(name))
-            if sim_views:
-                from levr_log.capture.cameras.mujoco.camera_mujoco import grouped_sources
-
-                self._sources.extend(grouped_sources(sim_views))  # sim views share one renderer
+                self._sources.append(cam.make_source(name))
             for src in self._sources:
                 src.open()
             if cfg.robot:
-                self.robot = RobotStateSource(RobotStateConfig(cfg.robot), self.emit).connect()
+                sim_rate = SIM_STATE_HZ if cfg.sim_views else 0.0
+                self.robot = RobotStateSource(RobotStateConfig(cfg.robot, sim_rate_hz=sim_rate), self.emit).connect()
+            if cfg.sim_views:
+                from levr_log.render.renderer import load_scene, view_cameras
+
+                # Views the server's scene cannot draw fail now, not when rendering hours later.
+                view_cameras(load_scene(self.robot.scene_xml, cfg.sim_views, where="the robot server's scene"),
+                             cfg.sim_views)
             self.quest = QuestServer(cfg.quest, self.emit).bind()
             if cfg.adb_reverse:
                 adb_reverse(self.quest.tcp_address[1] if self.quest.tcp_address else cfg.quest.tcp_port or 8000)
@@ -159,8 +156,10 @@ class Capture:
             ROBOT_URDF: urdf.encode(),
             "capture.json": json.dumps(cfg.as_dict(), indent=2).encode(),
         }
-        if any(isinstance(c, MujocoCameraConfig) for _, c in cfg.cameras):
-            attachments["scene.xml"] = model_path("scene.xml").read_bytes()
+        if cfg.sim_views:
+            assert self.robot is not None and self.robot.scene_xml is not None
+            attachments[SCENE_ATTACHMENT] = self.robot.scene_xml.encode()  # the server's own scene
+            meta[RENDER_METADATA] = {"views": json.dumps([v.spec() for v in cfg.sim_views])}
         try:
             self.recorder = Recorder(cfg.out, clock=self.clock, metadata=meta, attachments=attachments).start()
         except OSError as e:
@@ -299,7 +298,8 @@ class Capture:
         return session_metadata(
             start_wall_ns=self.clock.wall_origin_ns, dialect=_dialect_name(dialect),
             pinky_shifted=q.pinky_shifted if pinky is None else pinky, task=self.config.task, kind="capture",
-            extra={"cameras": ",".join(n for n, _ in self.config.cameras), "robot": self.config.robot or "",
+            extra={"cameras": ",".join([n for n, _ in self.config.cameras] + [v.name for v in self.config.sim_views]),
+                   "robot": self.config.robot or "",
                    "image_codec": self.config.image_codec},
         )
 
@@ -347,19 +347,25 @@ def capture_config(
     image_codec: str = RAW,
 ) -> CaptureConfig:
     """The config `levr capture`'s options describe (camera specs parsed, names unique)."""
-    specs = sim_camera_specs() if sim_cameras else []
-    specs += [parse_camera_spec(c) for c in cameras or []]
-    names = [n for n, _ in specs]
+    views: list[View] = scene_views() if sim_cameras else []
+    specs: list[tuple[str, CameraConfig]] = []
+    for name, cam in (parse_camera_spec(c) for c in cameras or []):
+        if isinstance(cam, View):
+            views.append(cam)
+        else:
+            specs.append((name, cam))
+    names = [n for n, _ in specs] + [v.name for v in views]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise UserError(f"camera name {dup[0]!r} is used twice (--sim-cameras adds {', '.join(SIM_CAMERAS)})")
+        raise UserError(f"camera name {dup[0]!r} is used twice (--sim-cameras adds {', '.join(SCENE_CAMERAS)})")
     if image_codec not in CODECS:
         raise UserError(f"--image-codec must be one of {', '.join(CODECS)}, not {image_codec!r}")
     for flag, port in (("--tcp-port", tcp_port), ("--udp-port", udp_port)):
         if port is not None and not 0 <= port < 65536:
             raise UserError(f"{flag} must be between 0 and 65535, not {port}")
     quest = QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=udp_port, pinky_shifted=pinky_shifted)
-    return CaptureConfig(out=Path(out), task=task, cameras=specs, robot=robot, duration_s=duration_s, quest=quest,
+    return CaptureConfig(out=Path(out), task=task, cameras=specs, sim_views=views, robot=robot, duration_s=duration_s,
+                         quest=quest,
                          adb_reverse=adb, image_codec=image_codec)
 
 

@@ -1,12 +1,11 @@
-"""Camera sources (MuJoCo render, video file, OpenCV) and lossless storage."""
+"""Camera sources (video file, OpenCV), their runner, specs, and lossless storage. (Sim cameras are
+drawn after the fact from the logged sim state: tests/render.)"""
 
 from __future__ import annotations
 
 import threading
-import time
 
 import av
-import mujoco
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -16,9 +15,7 @@ from hypothesis.extra.numpy import arrays
 from levr_log.capture.cameras import (
     PNG,
     RAW,
-    SIM_CAMERAS,
     CameraRunner,
-    MujocoCameraConfig,
     OpenCVCameraConfig,
     VideoCameraConfig,
     decode_image,
@@ -28,10 +25,7 @@ from levr_log.capture.cameras import (
 from levr_log.capture.recorder import Recorder, stats_counters
 from levr_log.errors import UserError
 from levr_log.log import SessionReader, topics
-from levr_log.models import franka
-from levr_log.models.paths import model_path
-from levr_log.robot.client import RobotClient
-from tests.capture.helpers import robot_server
+from levr_log.render.views import View
 from tests.fixtures.sessions import noisy_frame
 
 
@@ -64,52 +58,6 @@ def _take(source, n: int, timeout_s: float = 30.0):
     finally:
         timer.cancel()
     return out
-
-
-def test_mujoco_source_renders_the_scene_with_calibration_from_fovy():
-    src = MujocoCameraConfig(camera="overhead", fps=30).make_source("top")
-    src.open()
-    model = mujoco.MjModel.from_xml_path(str(model_path("scene.xml")))
-    fovy = float(model.cam_fovy[model.camera("overhead").id])
-    cal = src.calibration("top")
-    assert (cal.width, cal.height, cal.frame_id) == (320, 240, "top")
-    assert cal.K[0] == pytest.approx(120 / np.tan(np.radians(fovy) / 2)) and cal.K[0] == cal.K[4]
-    assert (cal.K[2], cal.K[5]) == (160, 120)
-    frames = _take(src, 10)
-    assert [f.index for f in frames] == list(range(10)) or src.dropped()["top"] > 0
-    img = frames[0].image
-    assert img.shape == (240, 320, 3) and img.dtype == np.uint8 and img.std() > 10, "a real render, not a blank"
-    assert all(f.image is img for f in frames), "a static scene is rendered once"
-    t = np.array([f.acquired_mono_ns for f in frames])
-    assert (np.diff(t) > 0).all()
-    src.close()
-
-
-def test_mujoco_source_rejects_unknown_cameras():
-    src = MujocoCameraConfig(camera="ceiling").make_source("x")
-    with pytest.raises(UserError, match="no camera 'ceiling'.*overhead"):
-        src.open()
-
-
-def test_mujoco_source_mirrors_a_sim_robot_server():
-    """The camera renders what `levr serve-robot` simulates, polled with SIM_QPOS."""
-    with robot_server() as address:
-        host, port = address.split(":")
-        src = MujocoCameraConfig(camera="third_person", robot=address).make_source("side")
-        src.open()
-        home = _take(src, 3)[-1].image
-        with RobotClient(host, int(port)) as c:
-            q_sim = c.sim_qpos()
-            target = np.array(franka.Q_HOME_RAD) + np.array([0.8, 0.3, 0, 0.2, 0, 0, 0])
-            c.set_arm(target)
-            time.sleep(2.5)
-            moved = _take(src, 3)[-1].image
-            q_after = c.sim_qpos()
-        src.close()
-    assert q_sim.size == src.model.nq
-    assert not np.allclose(q_after[:7], q_sim[:7], atol=0.1), "the server's arm moved"
-    diff = np.abs(moved.astype(int) - home.astype(int)).max(axis=2)
-    assert (diff > 40).mean() > 0.01, "the rendered arm moved with it"
 
 
 def _write_video(path, frames, fps=15):
@@ -156,8 +104,8 @@ def test_opencv_source_reads_what_opencv_can_open(tmp_path):
 
 
 @pytest.mark.parametrize(("spec", "why"), [
-    ("wrist", "NAME=SPEC"), ("wr ist=0", "letters"), ("a=sim:ceiling", "sim cameras are"),
-    ("a=sim:wrist:30:MJPG", "no pixel format"), ("a=file:", "needs a path"), ("a=0@640x480:0", "positive"),
+    ("wrist", "NAME=SPEC"), ("wr ist=0", "letters"), ("a=sim:look:1,2>0,0,0", "cannot read"),
+    ("a=sim:wrist:30:MJPG", "cannot read"), ("a=file:", "needs a path"), ("a=0@640x480:0", "positive"),
 ])
 def test_bad_camera_specs_are_one_sentence(spec, why):
     with pytest.raises(UserError, match=why):
@@ -168,31 +116,32 @@ def test_camera_specs():
     assert parse_camera_spec("wrist=/dev/video0@640x480:30")[1] == OpenCVCameraConfig(
         device="/dev/video0", width=640, height=480, fps=30.0)
     assert parse_camera_spec("c=2:60:MJPG")[1] == OpenCVCameraConfig(device=2, fps=60.0, fourcc="MJPG")
-    assert parse_camera_spec("overhead=sim:overhead")[1] == MujocoCameraConfig(camera="overhead")
-    assert set(SIM_CAMERAS) == {"overhead", "third_person", "wrist"}
+    assert parse_camera_spec("top=sim:overhead")[1] == View("top", camera="overhead")
+    assert parse_camera_spec("side=sim:look:1,0,1>0,0,0/50@64x48:10")[1] == View(
+        "side", eye=(1.0, 0.0, 1.0), target=(0.0, 0.0, 0.0), fovy_deg=50.0, width=64, height=48, fps=10.0)
 
 
 def test_runner_records_frames_and_calibration(tmp_path):
+    clip = tmp_path / "clip.mkv"
+    _write_video(clip, [noisy_frame("w", k) for k in range(20)], fps=20)
     path = tmp_path / "s.mcap"
     rec = Recorder(path).start()
-    src = MujocoCameraConfig(camera="wrist", fps=20).make_source("wrist")
+    src = VideoCameraConfig(path=str(clip)).make_source("wrist")
     src.open()
     runner = CameraRunner(src, rec.put, rec.clock, PNG)
     rec.add_counters(runner.counters)
     runner.start()
-    assert runner.ready.wait(30), "the renderer starts"
-    time.sleep(1.0)
+    assert runner.ready.wait(30), "the source starts"
+    assert runner.finished.wait(30), "the clip ends"
     runner.stop()
     s = rec.close()
     n = s.written[topics.camera_image("wrist")]
-    assert n == s.counters["camera/wrist/frames"] >= 10
+    assert n == s.counters["camera/wrist/frames"] == 20
     with SessionReader([path]) as r:
         imgs = list(r.messages([topics.camera_image("wrist")]))
-        (cal,) = [m.msg for m in r.messages([topics.camera_calibration("wrist")])]
         stats = [stats_counters(m.msg) for m in r.messages([topics.CAPTURE_STATS])]
-    assert cal.width == 320 and cal.K[0] > 0
     first = decode_image(imgs[0].msg)
-    assert first.shape == (240, 320, 3) and first.std() > 5
+    assert first.shape == (240, 320, 3) and np.array_equal(first, noisy_frame("w", 0))
     for m in imgs:  # publish time = acquisition, the image stamp says the same, log time comes after
         assert m.publish_time_ns == m.msg.timestamp.ToNanoseconds() <= m.log_time_ns
     assert stats[-1]["camera/wrist/frames"] == n

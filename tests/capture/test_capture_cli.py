@@ -38,7 +38,7 @@ def test_capture_refuses_bad_input_in_one_sentence(tmp_path):
     assert existing.read_bytes() == b"keep me"
     out = str(tmp_path / "s.mcap")
     _one_sentence_error(run_levr("capture", "--out", out, "--camera", "wrist"), "NAME=SPEC")
-    _one_sentence_error(run_levr("capture", "--out", out, "--camera", "a=sim:kitchen"), "sim cameras are")
+    _one_sentence_error(run_levr("capture", "--out", out, "--camera", "a=sim:kitchen"), "pass --robot")
     _one_sentence_error(run_levr("capture", "--out", out, "--camera", "f=file:/no/such.mp4"), "does not exist")
     _one_sentence_error(run_levr("capture", "--out", out, "--sim-cameras", "--camera", "wrist=sim:wrist"), "used twice")
     _one_sentence_error(run_levr("capture", "--out", out, "--robot", f"127.0.0.1:{free_port()}", "--tcp-port", "0",
@@ -188,11 +188,10 @@ def test_twenty_seconds_of_quest_cameras_and_robot_lose_nothing(tmp_path):
             by_topic.setdefault(m.topic, []).append(m)
         arm = [m.msg for m in by_topic[topics.ROBOT_ARM_STATE]]
     assert last["recorder/queue_dropped"] == 0
-    for name in ("overhead", "third_person", "wrist"):
-        n = counts[topics.camera_image(name)]
-        assert n == last[f"camera/{name}/frames"], "every frame the camera produced is in the file"
-        assert n + last[f"camera/{name}/dropped"] >= 30 * 20, "frames + source drops cover 30 fps"
-        assert counts[topics.camera_calibration(name)] == 1
+    assert not any(t.startswith("/camera/") for t in counts), "sim cameras are drawn later, not recorded"
+    sims = [m.msg for m in by_topic[topics.SIM_STATE]]
+    assert counts[topics.SIM_STATE] == last["robot/sim_samples"] == len(sims)
+    assert [m.tick for m in sims] == [m.tick for m in arm], "the whole scene at every tick of the arm state"
     ticks = np.array([m.tick for m in arm])
     assert counts[topics.ROBOT_ARM_STATE] == len(arm) == last["robot/arm_samples"] > 20_000, \
         "every sample received is in the file"
@@ -205,7 +204,26 @@ def test_twenty_seconds_of_quest_cameras_and_robot_lose_nothing(tmp_path):
         seq = sorted(msgs, key=lambda m: m.sequence)  # write order within the topic
         t = np.array([m.log_time_ns for m in seq])
         assert (np.diff(t) >= 0).all(), f"{topic}: log times go back"
-    # The sim cameras mirror the robot server: the frames carry its scene, not a blank.
-    img = by_topic[topics.camera_image("third_person")][-1].msg
-    assert img.width == 320 and img.height == 240 and img.encoding == "rgb8"
     assert "recorder drops: 0" in stdout
+    # The frames come afterwards, from the logged state: one per 1/30 s of sim time, never fewer.
+    from levr_log.render import View, render_session
+
+    r = render_session(out, [View("side", camera="third_person", fps=10)], tmp_path / "side.mcap")
+    span_s = (sims[-1].sim_time_ns - sims[0].sim_time_ns) / 1e9
+    assert abs(r.frames["side"] - 10 * span_s) <= 1 and r.skipped == 0
+
+
+def test_sim_cameras_are_checked_against_the_servers_scene_before_recording(tmp_path, sim_server):
+    out = str(tmp_path / "s.mcap")
+    robot = f"127.0.0.1:{sim_server.port}"
+    _one_sentence_error(run_levr("capture", "--out", out, "--robot", robot, "--camera", "a=sim:kitchen",
+                                 "--tcp-port", "0", "--udp-port", "0"), "no camera 'kitchen'", "overhead")
+    from tests.robot.reference_server import ReferenceServer
+
+    ref = ReferenceServer()
+    try:
+        _one_sentence_error(run_levr("capture", "--out", out, "--robot", f"127.0.0.1:{ref.port}", "--sim-cameras",
+                                     "--tcp-port", "0", "--udp-port", "0"), "need a sim robot server")
+    finally:
+        ref.close()
+    assert not (tmp_path / "s.mcap").exists()

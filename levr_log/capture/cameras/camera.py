@@ -71,16 +71,3 @@ class CameraConfig:
 
     def make_source(self, name: str) -> CameraSource:
         raise NotImplementedError
-
-
-def pinhole_calibration(name: str, width: int, height: int, fovy_deg: float) -> CameraCalibration:
-    """Intrinsics of an ideal pinhole camera with square pixels and a vertical field of view
-    (how MuJoCo defines its cameras): fy = (h/2) / tan(fovy/2), fx = fy, centre at the middle."""
-    f = (height / 2) / np.tan(np.radians(fovy_deg) / 2)
-    cx, cy = width / 2, height / 2
-    return CameraCalibration(
-        frame_id=name, width=width, height=height, distortion_model="plumb_bob", D=[0.0] * 5,
-        K=[f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
-        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        P=[f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-    )

@@ -12,8 +12,8 @@ from collections import Counter
 from collections.abc import Callable
 
 from levr_log.capture.cameras.camera import CameraSource
-from levr_log.capture.cameras.encoding import image_message
 from levr_log.log import SessionClock, topics
+from levr_log.log.images import image_message
 from levr_log.log.pb import levr_pb2 as pb
 
 Emit = Callable[..., bool | None]  # emit(topic, msg, mono_ns, publish_mono_ns=None)

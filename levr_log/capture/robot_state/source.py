@@ -38,6 +38,9 @@ class RobotStateConfig:
     rate_hz: float = 1000.0  # requested stream rate (at most the server's control rate)
     hand_rate_hz: float = 100.0  # the XHand's own rate; the stream repeats it at the arm's rate
     timeout_s: float = 2.0
+    # A sim server's whole scene state (`/sim/state`) at this rate (0: not logged); what `levr
+    # render` draws camera frames from. Every tick by default, so every frame is a logged state.
+    sim_rate_hz: float = 0.0
 
 
 def split_address(address: str, default_port: int = 5000) -> tuple[str, int]:
@@ -53,8 +56,10 @@ class _Stream:
     """The subscription connection of an extended server: HELLO (+ AUTH), SUBSCRIBE, then
     STREAM lines; `close` unsubscribes and keeps every line sent before the server's OK."""
 
-    def __init__(self, client: RobotClient, rate_hz: float) -> None:
+    def __init__(self, client: RobotClient, rate_hz: float, sim_rate_hz: float = 0.0,
+                 stop: threading.Event | None = None) -> None:
         self.hand_dof = client.hand_dof
+        self.stop = stop or threading.Event()  # checked between batches: a batch is never cut
         self.sock = socket.create_connection((client.host, client.port), timeout=client.timeout_s)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.buf = b""
@@ -64,7 +69,7 @@ class _Stream:
             P.parse_hello(self._request("HELLO levr/capture"))
             if client.info.auth_required and self._request(f"AUTH {client.secret}") != "OK":
                 raise RobotError(f"the robot server at {client.address} refused the secret")
-            reply = self._request(f"SUBSCRIBE {rate_hz:g}")
+            reply = self._request(f"SUBSCRIBE {rate_hz:g}" + (f" {sim_rate_hz:g}" if sim_rate_hz else ""))
             if reply != "OK":
                 raise RobotError(f"the robot server at {client.address} refused SUBSCRIBE: {reply}")
         except (OSError, P.ProtocolError) as e:
@@ -98,8 +103,8 @@ class _Stream:
         *lines, self.buf = self.buf.split(b"\n")
         return [x.decode("ascii", "replace") for x in lines]
 
-    def __iter__(self) -> Iterator[StreamSample]:
-        while not self.closed:
+    def __iter__(self) -> Iterator[StreamSample | P.SimSample]:
+        while not self.closed and not self.stop.is_set():
             try:
                 batch = self.lines()
             except OSError as e:
@@ -112,15 +117,17 @@ class _Stream:
                 # wake-up per 1 kHz line costs more CPU than parsing it); a backlog never naps.
                 time.sleep(_NAP_S)
 
-    def _parse(self, lines: list[str]) -> Iterator[StreamSample]:
+    def _parse(self, lines: list[str]) -> Iterator[StreamSample | P.SimSample]:
         for line in lines:
-            if line.startswith("STREAM"):
-                try:
+            try:
+                if line.startswith("STREAM"):
                     yield P.parse_stream(line.strip(), self.hand_dof)
-                except P.ProtocolError:
-                    self.bad_lines += 1  # one garbled line is not a reason to drop the stream
+                elif line.startswith("SIM "):
+                    yield P.parse_sim(line.strip())
+            except P.ProtocolError:
+                self.bad_lines += 1  # one garbled line is not a reason to drop the stream
 
-    def drain(self) -> Iterator[StreamSample]:
+    def drain(self) -> Iterator[StreamSample | P.SimSample]:
         """UNSUBSCRIBE, then the samples the server sent before its OK."""
         self.sock.sendall(b"UNSUBSCRIBE\n")
         deadline = time.monotonic() + 2.0
@@ -152,7 +159,9 @@ class RobotStateSource:
         self._last_tick: int | None = None
         self._last_hand_t: int | None = None
         self._offset_ns: int | None = None
+        self._host_offset_ns: int | None = None
         self._streamed_before = False
+        self.scene_xml: str | None = None  # a sim server's MJCF, when the sim state is logged
 
     # -- lifecycle ------------------------------------------------------------------------------
     def connect(self) -> RobotStateSource:
@@ -160,8 +169,22 @@ class RobotStateSource:
         itself starts with `start` (a backlog before the reader runs would cost samples)."""
         try:
             self.client = RobotClient(self.host, self.port, timeout_s=self.config.timeout_s)
+            if self.config.sim_rate_hz:
+                if P.SIM_CAP not in self.client.info.caps:
+                    raise UserError(
+                        f"sim cameras need a sim robot server, but {self.client.address} runs "
+                        f"{self.client.info.backend!r} ({self.client.mode} mode): start `levr serve-robot --backend sim`, "
+                        "or record real cameras with --camera NAME=DEVICE")
+                self.scene_xml = self.client.sim_scene()
         except RobotError as e:
+            if self.client is not None:
+                self.client.close()
+                self.client = None
             raise UserError(f"cannot read robot state: {e}") from None
+        except UserError:
+            self.client.close()
+            self.client = None
+            raise
         return self
 
     def start(self) -> RobotStateSource:
@@ -199,7 +222,7 @@ class RobotStateSource:
         try:
             extended = "stream" in client.info.caps
             rate = self.config.rate_hz if extended else min(self.config.rate_hz, _POLL_MAX_HZ)
-            sub = _Stream(client, rate) if extended else client.subscribe(rate)
+            sub = _Stream(client, rate, self.config.sim_rate_hz, self._stop) if extended else client.subscribe(rate)
         except BaseException:
             client.close()
             raise
@@ -229,9 +252,9 @@ class RobotStateSource:
                     self._streamed_before = True
                 assert self._sub is not None
                 for sample in self._sub:
-                    self._publish(sample, time.monotonic_ns())
-                    if self._stop.is_set():
-                        break
+                    self._dispatch(sample, time.monotonic_ns())
+                    if self._stop.is_set() and not isinstance(self._sub, _Stream):
+                        break  # a stream ends by itself after its batch, then drains
             except (RobotError, OSError, ValueError) as e:
                 if self._stop.is_set():
                     break
@@ -242,13 +265,28 @@ class RobotStateSource:
         if isinstance(self._sub, _Stream):
             try:
                 for sample in self._sub.drain():
-                    self._publish(sample, time.monotonic_ns())
+                    self._dispatch(sample, time.monotonic_ns())
             except (OSError, RobotError, ValueError):
                 pass
         if self.client is not None:
             self._event(pb.SessionEvent.CLIENT_DISCONNECTED, f"{self.host}:{self.port}: capture stopped")
 
     # -- samples --------------------------------------------------------------------------------
+    def _dispatch(self, s: StreamSample | P.SimSample, recv_mono: int) -> None:
+        if isinstance(s, P.SimSample):
+            self._publish_sim(s, recv_mono)
+        else:
+            self._publish(s, recv_mono)
+
+    def _publish_sim(self, s: P.SimSample, recv_mono: int) -> None:
+        # The server's host clock onto ours, like the loop clock below (exact on one host).
+        offset = recv_mono - s.host_ns
+        if self._host_offset_ns is None or offset < self._host_offset_ns:
+            self._host_offset_ns = offset
+        msg = pb.SimState(tick=s.tick, sim_time_ns=s.sim_ns, device_time_ns=s.t_ns, qpos=s.qpos.tolist())
+        self._emit(topics.SIM_STATE, msg, recv_mono, s.host_ns + self._host_offset_ns)
+        self._count("robot/sim_samples")
+
     def _publish(self, s: StreamSample, recv_mono: int) -> None:
         offset = recv_mono - s.t_ns
         if self._offset_ns is None or offset < self._offset_ns:
