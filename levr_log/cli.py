@@ -114,13 +114,14 @@ def view(
 
 @app.command()
 def report(
-    files: Annotated[list[Path], typer.Argument(help="Session MCAP files; one section each.")],
+    files: Annotated[list[Path], typer.Argument(help="Session MCAP files, one section each, and any derived files (e.g. `levr render` cameras), which join their session.")],
     out: Annotated[Path, typer.Option(help="The HTML file to write.")] = Path("report.html"),
 ) -> None:
     """Write a self-contained HTML report: tracking rate and jitter, dropouts, camera drops, latency,
     retarget quality, joint-limit proximity, camera thumbnails and a keep/check/discard verdict.
 
     Example: levr report sessions/*.mcap --out report.html
+    Example: levr report sim.mcap sim.cameras.mcap --out report.html
     """
     from levr_log.ui import console
     from levr_log.viz.report import report as do_report
@@ -327,6 +328,37 @@ def retarget(
 
 
 @app.command()
+def render(
+    sessions: Annotated[list[Path], typer.Argument(help="Sim session MCAP files (recorded with --sim-cameras).")],
+    camera: Annotated[list[str] | None, typer.Option("--camera", help="NAME=VIEW[@WxH][:FPS], repeatable: a scene camera (overhead, third_person, wrist) or look:EYE>TARGET[/FOVY] in metres/degrees. Default: the views the session was recorded with.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Directory for the derived files (default: next to each session).")] = None,
+    workers: Annotated[int, typer.Option(min=1, help="Sessions rendered in parallel (processes).")] = 1,
+) -> None:
+    """Draw a sim session's camera frames from its logged sim state, one per 1/fps of simulated time,
+    into <session>.cameras.mcap (lossless frames + calibration, the source's sha256; same inputs → same
+    bytes). Export, view and report read it like any derived file.
+
+    Example: levr render session.mcap
+    Example: levr render session.mcap --camera top=overhead@640x480:15 --camera side=look:1.3,0.9,0.9>0.45,0,0.1/50
+    """
+    from levr_log.render.session import plan, render_many
+    from levr_log.render.views import parse_views
+    from levr_log.ui import console, progress
+
+    views = parse_views(camera) if camera else None
+    jobs, total = plan(sessions, views, out)
+    with progress() as bar:
+        task = bar.add_task("rendering", total=total)
+        results = render_many(jobs, workers, progress=lambda n: bar.advance(task, n))
+    for r in results:
+        frames = ", ".join(f"{n} {k}" for k, n in r.frames.items())
+        console.print(f"{r.source.name}: {r.sim_span_s:.1f} s of sim time → {r.output} ({frames}; "
+                      f"{r.wall_s:.1f} s wall)", soft_wrap=True)
+        for note in r.notes:
+            console.print(f"  {note}", soft_wrap=True)
+
+
+@app.command()
 def export(
     sessions: Annotated[list[Path] | None, typer.Argument(help="Session MCAP files; one episode each unless its events say otherwise.")] = None,
     repo_id: Annotated[str, typer.Option("--repo-id", help="Dataset name on the Hub, USER/NAME.")] = ...,
@@ -338,6 +370,7 @@ def export(
     actions: Annotated[str, typer.Option(help="Action source: retarget (/retarget/*) or commands (/robot/*/command).")] = "retarget",
     params: Annotated[str | None, typer.Option("--params", "-p", help="Retargeting parameters (YAML or shipped name) for sessions without /retarget/*.")] = None,
     retargeted: Annotated[list[Path] | None, typer.Option(help="Derived file(s) from `levr retarget`, one per session (repeatable).")] = None,
+    cameras: Annotated[list[Path] | None, typer.Option("--cameras", help="Camera frames from `levr render` for sim sessions (repeatable; paired by source hash). Without one a sim session is rendered on the fly.")] = None,
     vcodec: Annotated[str, typer.Option(help="Video codec: h264 (default) or libsvtav1 (LeRobot's default, slower).")] = "h264",
     crf: Annotated[int, typer.Option(help="Video quality (lower is better and larger).")] = 23,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing ROOT once the new dataset is complete.")] = False,
@@ -352,6 +385,7 @@ def export(
 
     Example: levr export sessions/*.mcap --repo-id me/pick_cube --root datasets/pick_cube --workers 2
     Example: levr export s.mcap --retargeted s.retarget.mcap --preset lefranx --repo-id me/x --root out/x
+    Example: levr export sim.mcap --cameras sim.cameras.mcap --repo-id me/sim --root datasets/sim
     Example: levr export --repo-id me/pick_cube --root datasets/pick_cube --push-to-hub
     """
     from levr_log.export import Encoding, ExportRequest
@@ -363,7 +397,8 @@ def export(
     if sessions:
         result = run_export(ExportRequest(
             sessions=sessions, repo_id=repo_id, root=root, preset=preset, fps=fps, task=task, workers=workers,
-            actions=actions, params=params, retargeted=retargeted or (), encoding=Encoding(vcodec=vcodec, crf=crf),
+            actions=actions, params=params, retargeted=retargeted or (), cameras=cameras or (),
+            encoding=Encoding(vcodec=vcodec, crf=crf),
             overwrite=overwrite, resume=resume, skip_invalid=skip_invalid,
         ), RichReporter())
         print_summary(result)

@@ -12,7 +12,10 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 | operator wrist + landmarks (levr preset) | `/vr/<side>_hand` | latest at or before the tick | age ≤ 100 ms | `tracking_valid = 0`, last value held |
 
 The grid starts at the first frame of the first camera (by name) at which every source can be
-sampled — so that camera's frames land exactly on ticks — and runs while every source can; if the
+sampled — so that camera's frames land exactly on ticks — and runs while every source can. A sim
+session's grid is instead one tick per 1/fps of *simulated* time (levr_log/render/timeline.py),
+placed at the host times the sim reached those instants: its rendered frames sit exactly there,
+and robot state and actions are sampled at the same host times, however late the sim ran. If the
 sources begin later or end earlier than the episode window by more than `max_trim_s` (1 s) the
 session is truncated and the episode is refused, not shortened in silence. Every tick of every
 required feature must be within tolerance, and no camera frame may serve two ticks: bad ticks are
@@ -139,13 +142,17 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
             f"{where}: {hi_src} ends {trim_end:.2f} s before the episode ends (limit {rules.max_trim_s:g} s; "
             "truncated session?) — refused"
         )
-    g0 = lo
-    if s.cameras:
-        ref = s.cameras[sorted(s.cameras)[0]].t_ns
-        at = int(np.searchsorted(ref, lo, side="left"))
-        if at < ref.size:
-            g0 = int(ref[at])
-    ticks = align.tick_times_ns(g0, hi, rules.fps)
+    if s.sim is not None:
+        # A sim session's grid is on simulated time: the instants its rendered frames are of.
+        ticks = s.sim.frames(rules.fps, lo, hi)[1]
+    else:
+        g0 = lo
+        if s.cameras:
+            ref = s.cameras[sorted(s.cameras)[0]].t_ns
+            at = int(np.searchsorted(ref, lo, side="left"))
+            if at < ref.size:
+                g0 = int(ref[at])
+        ticks = align.tick_times_ns(g0, hi, rules.fps)
     if ticks.size < 2:
         raise EpisodeRefused(f"{where}: only {ticks.size} tick(s) at {rules.fps} Hz where every source has data — refused")
 

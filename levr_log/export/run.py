@@ -38,11 +38,11 @@ from levr_log.export.plan import EpisodePlan, EpisodeRefused, FeatureReport, Rul
 from levr_log.export.presets import PRESETS
 from levr_log.export.report import Reporter
 from levr_log.export.retarget_bridge import params_identity
-from levr_log.export.streams import ACTION_SOURCES, derived_source_hash, load_session
+from levr_log.export.streams import ACTION_SOURCES, derived_kind, derived_source_hash, load_session
 from levr_log.export.workers import Workers
 from levr_log.export.writer import CameraSource, Encoding, ShardJob, quiet_codecs
 from levr_log.log import LogFile, graceful_signals, topics
-from levr_log.log.metadata import file_sha256
+from levr_log.log.metadata import RENDER_METADATA, file_sha256
 
 INCOMPLETE_NOTE = """This directory is an INCOMPLETE levr export, not a dataset.
 Finish it by running the same `levr export` command again with --resume;
@@ -66,6 +66,7 @@ class ExportRequest:
     actions: str = "retarget"
     params: str | Path | None = None  # a YAML file or a shipped set name (levr_log.retarget)
     retargeted: Sequence[Path] = ()
+    cameras: Sequence[Path] = ()  # `levr render` outputs; a sim session without one is rendered on the fly
     encoding: Encoding = field(default_factory=Encoding)
     rules: Rules | None = None
     overwrite: bool = False
@@ -162,6 +163,11 @@ def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: flo
          params: dict[str, str] | None) -> ExportResult:
     preset = PRESETS[req.preset]
     derived, sha256 = _pair_derived(req.sessions, req.retargeted)
+    if req.cameras:
+        rendered, sha = _pair_by_hash(req.sessions, req.cameras, sha256)
+        sha256.update(sha)
+        for i, files in rendered.items():
+            derived[i] = derived.get(i, ()) + files
     scan_args = [(i, Path(s), derived.get(i, ()), sha256, req, rules, partial) for i, s in enumerate(req.sessions)]
     with Workers(req.workers, len(scan_args)) as pool:
         result = _run_with(req, rules, partial, rep, params, preset, scan_args, pool)
@@ -235,10 +241,18 @@ def _scan_one(args) -> SessionScan:
     preset = PRESETS[req.preset]
     with LogFile(session) as lf:
         has_retarget = topics.RETARGET_ARM in lf.topics
-    if req.actions == "retarget" and not derived and not has_retarget and req.params:
+        renderable = topics.SIM_STATE in lf.topics and RENDER_METADATA in lf.metadata() and not any(
+            t.startswith("/camera/") for t in lf.topics)
+    kinds = [derived_kind(d) for d in derived]
+    if req.actions == "retarget" and "retarget" not in kinds and not has_retarget and req.params:
         from levr_log.export.retarget_bridge import retarget_to_file
 
-        derived = (retarget_to_file(session, req.params, partial / "derived" / f"{index:04d}-{session.stem}.retarget.mcap"),)
+        derived = (*derived, retarget_to_file(session, req.params,
+                                              partial / "derived" / f"{index:04d}-{session.stem}.retarget.mcap"))
+    if renderable and "cameras" not in kinds:
+        from levr_log.render.session import render_to_file
+
+        derived = (*derived, render_to_file(session, partial / "derived" / f"{index:04d}-{session.stem}.cameras.mcap"))
     s = load_session(session, derived, action_source=req.actions, sha256=sha256)
     sides = tuple(sorted(s.tracking)) or ("right",)
     episodes, refused = [], []
@@ -251,7 +265,7 @@ def _scan_one(args) -> SessionScan:
             refused.append(str(e))
             continue
         episodes.append((plan, req.task or w.task or s.task or "teleoperation", w.outcome, label))
-    cams = {c: CameraSource(ci.topic, (ci.height, ci.width)) for c, ci in s.cameras.items()}
+    cams = {c: CameraSource(ci.topic, (ci.height, ci.width), ci.file) for c, ci in s.cameras.items()}
     unit = s.hand_state.effort_unit if s.hand_state is not None else ""
     return SessionScan(index, session, tuple(derived), s.sha256, s.derived_metadata, unit, cams, sides, episodes, refused)
 
@@ -273,6 +287,21 @@ def _cams(c: dict[str, tuple[int, int]]) -> str:
     return ", ".join(f"{k} {w}×{h}" for k, (h, w) in sorted(c.items())) or "no cameras"
 
 
+def _pair_by_hash(sessions: Sequence[Path], derived: Sequence[Path],
+                  known: dict[str, str]) -> tuple[dict[int, tuple[Path, ...]], dict[str, str]]:
+    """Derived files paired with the sessions they name by content hash (camera files always do)."""
+    hashes = [known.get(str(Path(s))) or file_sha256(s) for s in sessions]
+    by_hash = {h: i for i, h in enumerate(hashes)}
+    out: dict[int, list[Path]] = {}
+    for d in derived:
+        with LogFile(d) as lf:
+            h = derived_source_hash(lf.metadata())
+        if h not in by_hash:
+            raise UserError(f"{d} was derived from a session that is not among the inputs (source sha256 {h[:12]}…)")
+        out.setdefault(by_hash[h], []).append(Path(d))
+    return {i: tuple(v) for i, v in out.items()}, {str(Path(s)): h for s, h in zip(sessions, hashes, strict=True)}
+
+
 def _pair_derived(
     sessions: Sequence[Path], derived: Sequence[Path]
 ) -> tuple[dict[int, tuple[Path, ...]], dict[str, str]]:
@@ -286,14 +315,7 @@ def _pair_derived(
         with LogFile(d) as lf:  # a missing or broken file says so now, in one sentence
             sources[Path(d)] = derived_source_hash(lf.metadata())
     if all(sources.values()):
-        hashes = [file_sha256(s) for s in sessions]
-        by_hash = {h: i for i, h in enumerate(hashes)}
-        out: dict[int, list[Path]] = {}
-        for d, h in sources.items():
-            if h not in by_hash:
-                raise UserError(f"{d} was derived from a session that is not among the inputs (source sha256 {h[:12]}…)")
-            out.setdefault(by_hash[h], []).append(d)
-        return {i: tuple(v) for i, v in out.items()}, {str(Path(s)): h for s, h in zip(sessions, hashes, strict=True)}
+        return _pair_by_hash(sessions, derived, {})
     if len(derived) != len(sessions):
         raise UserError(
             f"{len(derived)} --retargeted file(s) for {len(sessions)} session(s): give one per session, in the same order"

@@ -9,6 +9,12 @@ log-time merge heap, a third of the scan's cost) and sorts every series itself.
 Times: sensors (cameras, joint state, hand tracking) are placed at their acquisition time
 (`publish_time`); actions (retargeting outputs, robot commands) at their `log_time`, i.e. when they
 were produced — the command "in force" at a tick is the last one produced before it.
+
+A sim session (`/sim/state`) has one more clock: simulated time, paired with host time in every
+sim-state sample (levr_log/render/timeline.py). Its robot state is then placed at the host time of
+its simulated instant (`device_time_ns` through that map) rather than at a receive-based estimate,
+and its camera frames come from a derived `<stem>.cameras.mcap` (`levr render`) whose frames sit at
+the host times of their instants — so the plan can put the grid on those instants.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from levr_log.log import LogFile, topics
 from levr_log.log.metadata import DERIVED_METADATA, SESSION_METADATA, file_sha256
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.models import franka, xhand
+from levr_log.render.timeline import SimTimeline
 
 ARM_NAMES: tuple[str, ...] = tuple(franka.JOINT_NAMES)
 HAND_NAMES: tuple[str, ...] = tuple(xhand.JOINT_NAMES)
@@ -63,6 +70,7 @@ class CameraIndex:
     log_t_ns: np.ndarray  # int64 [n] the same frames' log times: what identifies a frame in the file
     height: int
     width: int
+    file: Path = Path()  # the session, or the derived cameras file the frames are in
 
 
 @dataclass
@@ -83,6 +91,7 @@ class SessionStreams:
     sha256: dict[str, str] = field(default_factory=dict)  # file name → content hash
     # VR→base calibration from /tf_static (parent "base", child "vr"): R_cal [3, 3], t [3] (m).
     calibration: tuple[np.ndarray, np.ndarray] | None = None
+    sim: SimTimeline | None = None  # a sim session's sim ↔ host clock pairs
 
     @property
     def task(self) -> str:
@@ -104,6 +113,7 @@ class _Joints:
         self.vel: list[list[float]] = []
         self.eff: list[list[float]] = []
         self.ee: list[list[float]] = []
+        self.device_t: list[int] = []
         self.unit = ""
         self._orders: dict[tuple[str, ...], int] = {}
         self._perms: list[np.ndarray] = []
@@ -126,6 +136,8 @@ class _Joints:
         o = self._order(msg.names)
         d = len(msg.names)
         self.t.append(t_ns)
+        if isinstance(msg, pb.JointState):
+            self.device_t.append(msg.device_time_ns)
         self.order_of.append(o)
         self.pos.append(list(msg.position))
         if isinstance(msg, pb.JointState):
@@ -147,10 +159,14 @@ class _Joints:
             out[rows_i] = arr[rows_i][:, perm]
         return out
 
-    def series(self) -> JointSeries | None:
+    def series(self, sim: SimTimeline | None = None) -> JointSeries | None:
+        """The rows sorted by time; with a sim timeline, robot state goes to the host time of its
+        simulated instant (its `device_time_ns`, the server loop's clock, mapped through it)."""
         if not self.t:
             return None
         t = np.asarray(self.t, np.int64)
+        if sim is not None and len(sim) and self.device_t and all(self.device_t):
+            t = sim.host_of_device(np.asarray(self.device_t, np.int64))
         order = np.argsort(t, kind="stable")
 
         def stack(rows: list[list[float]]) -> np.ndarray | None:
@@ -199,14 +215,18 @@ def load_session(
 ) -> SessionStreams:
     """Read one session (and its derived retargeting files) into arrays.
 
-    When derived files are given, `/retarget/*` come only from them (a live session may carry its
-    own, and two sets of actions must never be interleaved). `sha256` holds content hashes the
-    caller already computed (`str(path)` → hex digest); every other file is hashed here.
+    Derived files are retargeting outputs (`levr retarget`) or camera frames (`levr render`), told
+    apart by their `levr.derived` kind. When retargeting files are given, `/retarget/*` come only
+    from them (a live session may carry its own, and two sets of actions must never be interleaved).
+    `sha256` holds content hashes the caller already computed (`str(path)` → hex digest); every
+    other file is hashed here.
     """
     if action_source not in ACTION_SOURCES:
         raise UserError(f"actions must come from one of {', '.join(ACTION_SOURCES)}, not {action_source!r}")
     path = Path(path)
     derived_paths = tuple(Path(p) for p in derived)
+    kinds = {p: derived_kind(p) for p in derived_paths}
+    retarget_derived = any(k == "retarget" for k in kinds.values())
     arm_state = _Joints(ARM_NAMES, topics.ROBOT_ARM_STATE, path, ee_pose=True)
     hand_state = _Joints(HAND_NAMES, topics.ROBOT_HAND_STATE, path)
     arm_act = _Joints(ARM_NAMES, topics.RETARGET_ARM if action_source == "retarget" else topics.ROBOT_ARM_COMMAND, path)
@@ -216,6 +236,8 @@ def load_session(
     cam_times: dict[str, list[int]] = {}
     cam_log: dict[str, list[int]] = {}
     cam_first: dict[str, object] = {}
+    cam_file: dict[str, Path] = {}
+    sim_rows: list[tuple[int, int, int, int]] = []  # (tick, sim, device, host) per /sim/state sample
     events: list[tuple[int, int, str]] = []
     derived_meta: list[dict[str, dict[str, str]]] = []
     start_ns = end_ns = 0
@@ -223,7 +245,7 @@ def load_session(
 
     def action_topic_wanted(topic: str, from_derived: bool) -> bool:
         if action_source == "retarget":
-            return topic in RETARGET_TOPICS and (from_derived or not derived_paths)
+            return topic in RETARGET_TOPICS and (from_derived or not retarget_derived)
         return topic in (topics.ROBOT_ARM_COMMAND, topics.ROBOT_HAND_COMMAND) and not from_derived
 
     files = [(path, False)] + [(d, True) for d in derived_paths]
@@ -243,14 +265,22 @@ def load_session(
                     if topic == topics.RETARGET_HAND and msg.side not in (pb.RIGHT, pb.SIDE_UNSPECIFIED):
                         continue  # the XHand is a right hand
                     (arm_act if topic in (topics.RETARGET_ARM, topics.ROBOT_ARM_COMMAND) else hand_act).add(m.log_time_ns, msg)
-                elif is_derived:
+                elif is_derived and kinds[file] != "cameras":
                     continue
                 elif topic.startswith("/camera/") and topic.endswith("/image"):
                     name = topics.camera_name(topic)
+                    if cam_file.setdefault(name, file) != file:
+                        raise UserError(f"camera {name} is in both {cam_file[name].name} and {file.name}; "
+                                        "give one source of its frames")
                     cam_times.setdefault(name, []).append(m.publish_time_ns)
                     cam_log.setdefault(name, []).append(m.log_time_ns)
                     if name not in cam_first or m.log_time_ns < cam_first[name][0]:
                         cam_first[name] = (m.log_time_ns, m)
+                elif is_derived:
+                    continue
+                elif topic == topics.SIM_STATE:
+                    s_ = m.msg
+                    sim_rows.append((s_.tick, s_.sim_time_ns, s_.device_time_ns, m.publish_time_ns))
                 elif topic == topics.ROBOT_ARM_STATE:
                     arm_state.add(m.publish_time_ns, m.msg)
                 elif topic == topics.ROBOT_HAND_STATE:
@@ -266,6 +296,7 @@ def load_session(
                             r, t = tf.rotation, tf.translation
                             R = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
                             calibration = (R, np.array([t.x, t.y, t.z], np.float64))
+    sim = _sim_timeline(sim_rows)
     cameras = {}
     for name in sorted(cam_times):
         t = np.asarray(cam_times[name], np.int64)
@@ -273,8 +304,8 @@ def load_session(
         if np.unique(log_t).size != log_t.size:
             raise UserError(f"{path}: camera {name} has two frames with the same log time; levr cannot tell them apart")
         order = np.lexsort((log_t, t))
-        h, w = _frame_shape(cam_first[name][1].msg, path, name)
-        cameras[name] = CameraIndex(name, topics.camera_image(name), t[order], log_t[order], h, w)
+        h, w = _frame_shape(cam_first[name][1].msg, cam_file[name], name)
+        cameras[name] = CameraIndex(name, topics.camera_image(name), t[order], log_t[order], h, w, cam_file[name])
     known = sha256 or {}
     sha = {str(f): known.get(str(f)) or file_sha256(f) for f, _ in files}
     return SessionStreams(
@@ -284,8 +315,8 @@ def load_session(
         events=events,
         metadata=metadata,
         derived_metadata=derived_meta,
-        arm_state=arm_state.series(),
-        hand_state=hand_state.series(),
+        arm_state=arm_state.series(sim),
+        hand_state=hand_state.series(sim),
         arm_action=arm_act.series(),
         hand_action=hand_act.series(),
         action_source=action_source,
@@ -293,7 +324,28 @@ def load_session(
         cameras=cameras,
         sha256=sha,
         calibration=calibration,
+        sim=sim,
     )
+
+
+def derived_kind(path: Path) -> str:
+    """"retarget" or "cameras" (files from before kinds were recorded are retargeting outputs)."""
+    with LogFile(path) as lf:
+        return lf.metadata().get(DERIVED_METADATA, {}).get("kind", "retarget")
+
+
+def _sim_timeline(rows: list[tuple[int, int, int, int]]) -> SimTimeline | None:
+    if not rows:
+        return None
+    a = np.asarray(rows, np.int64)
+    return SimTimeline.from_samples(a[:, 0], a[:, 1], a[:, 2], a[:, 3], _period_ns(a[:, 0], a[:, 1]))
+
+
+def _period_ns(tick: np.ndarray, sim_ns: np.ndarray) -> int:
+    """The control period: simulated time per tick (integers both, so exact)."""
+    dt, dtick = np.diff(sim_ns), np.diff(tick)
+    ok = dtick > 0
+    return int(np.median(dt[ok] // dtick[ok])) if ok.any() else 1_000_000
 
 
 def _frame_shape(msg, path: Path, name: str) -> tuple[int, int]:

@@ -56,6 +56,7 @@ class Encoding:
 class CameraSource:
     topic: str
     shape: tuple[int, int]
+    file: Path  # the session, or the derived cameras file (`levr render`) holding the frames
 
 
 @dataclass
@@ -114,10 +115,7 @@ def _write_episodes(ds, job: ShardJob, preset, progress: ProgressFn | None) -> N
     for e, (plan, task) in enumerate(job.episodes):
         cols = preset.columns(plan, job.sides)
         keys = {cam: preset.camera_key(cam) for cam in job.cameras}
-        frames = iter_tick_frames(
-            job.session, {c: s.topic for c, s in job.cameras.items()}, plan.camera_log_ns,
-            {c: s.shape for c, s in job.cameras.items()}, threads=job.decode_threads,
-        ) if job.cameras else ({} for _ in range(plan.n))
+        frames = _tick_frames(job, plan)
         label = f"{job.session.name} episode {e + 1}/{len(job.episodes)}"
         for k, images in enumerate(frames):
             frame = {name: col[k] for name, col in cols.items()}
@@ -129,6 +127,23 @@ def _write_episodes(ds, job: ShardJob, preset, progress: ProgressFn | None) -> N
             if progress and (k % 15 == 0 or k == plan.n - 1):
                 progress(label, k + 1, plan.n)
         ds.save_episode()
+
+
+def _tick_frames(job: ShardJob, plan: EpisodePlan):
+    """{camera: frame} per tick, reading each file that holds cameras once, side by side."""
+    by_file: dict[Path, dict[str, CameraSource]] = {}
+    for c, src in job.cameras.items():
+        by_file.setdefault(src.file, {})[c] = src
+    streams = [
+        iter_tick_frames(f, {c: s.topic for c, s in cams.items()}, {c: plan.camera_log_ns[c] for c in cams},
+                         {c: s.shape for c, s in cams.items()}, threads=job.decode_threads)
+        for f, cams in sorted(by_file.items())
+    ]
+    if not streams:
+        yield from ({} for _ in range(plan.n))
+        return
+    for parts in zip(*streams, strict=True):
+        yield {c: img for part in parts for c, img in part.items()}
 
 
 def _wait_for_room(ds, key: str, limit: int) -> None:

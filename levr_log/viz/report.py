@@ -13,7 +13,7 @@ import numpy as np
 from levr_log import ui
 from levr_log.errors import UserError
 from levr_log.log import LoggedMessage, SessionReader
-from levr_log.log.metadata import SESSION_METADATA
+from levr_log.log.metadata import DERIVED_METADATA, SESSION_METADATA, file_sha256
 from levr_log.viz import html, plots
 from levr_log.viz.data import load_session
 from levr_log.viz.images import decode_rgb
@@ -30,27 +30,50 @@ class ReportSummary:
 
 
 def report(paths: Iterable[str | os.PathLike[str]], out: Path) -> ReportSummary:
+    """One section per session; derived files among `paths` (e.g. `levr render`'s cameras) join the
+    session they were made from (by its content hash)."""
     paths = [Path(p) for p in paths]
     if not paths:
         raise UserError("give at least one session file")
     if out.suffix.lower() not in (".html", ".htm"):
         raise UserError(f"{out}: the report is an HTML file; name it *.html")
-    counts: list[dict[str, int]] = []
-    for p in paths:  # validate every input before the slow part
-        with SessionReader([p]) as r:
-            counts.append({c.topic: c.count for c in r.files[0].channels})
+    groups = _group(paths)  # validates every input before the slow part
     sections = []
     with ui.progress() as bar:
-        task = bar.add_task("reporting", total=len(paths))
-        for i, (p, c) in enumerate(zip(paths, counts, strict=True)):
-            sections.append(_section(p, c, anchor=f"s{i}-{re.sub(r'[^A-Za-z0-9_-]', '_', p.stem)}"))
+        task = bar.add_task("reporting", total=len(groups))
+        for i, files in enumerate(groups):
+            with SessionReader(files) as r:
+                counts = {c.topic: c.count for f in r.files for c in f.channels}
+            sections.append(_section(files, counts, anchor=f"s{i}-{re.sub(r'[^A-Za-z0-9_-]', '_', files[0].stem)}"))
             bar.advance(task)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html.page(sections), encoding="utf-8")
     return ReportSummary(out, [(s.title, s.metrics.verdict, s.metrics.duration_s, list(s.figures)) for s in sections])
 
 
-def _section(path: Path, counts: dict[str, int], anchor: str) -> html.SessionSection:
+def _group(paths: list[Path]) -> list[list[Path]]:
+    """[session, its derived files...] per session, in the order the sessions were given."""
+    sessions: list[list[Path]] = []
+    derived: list[tuple[Path, str]] = []
+    for p in paths:
+        with SessionReader([p]) as r:
+            record = r.files[0].metadata().get(DERIVED_METADATA)
+        if record is None:
+            sessions.append([p])
+        else:
+            derived.append((p, record.get("source_sha256", "")))
+    if not sessions:
+        raise UserError("give at least one session file (the others are derived files of a session)")
+    if derived:
+        by_hash = {file_sha256(g[0]): g for g in sessions}
+        for p, h in derived:
+            if h not in by_hash:
+                raise UserError(f"{p} was derived from a session that is not among the inputs")
+            by_hash[h].append(p)
+    return sessions
+
+
+def _section(files: list[Path], counts: dict[str, int], anchor: str) -> html.SessionSection:
     wanted = {t: set(np.linspace(0, n - 1, min(n, THUMBNAILS_PER_CAMERA)).round().astype(int).tolist())
               for t, n in counts.items() if t.endswith("/image") and n}
     seen: dict[str, int] = {}
@@ -64,7 +87,8 @@ def _section(path: Path, counts: dict[str, int], anchor: str) -> html.SessionSec
             if rgb is not None:
                 frames.setdefault(camera, []).append(rgb)
 
-    d = load_session([path], on_image=keep)
+    path = files[0]
+    d = load_session(files, on_image=keep)
     m = session_metrics(d)
     meta = d.metadata.get(SESSION_METADATA, {})
     return html.SessionSection(

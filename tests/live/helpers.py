@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,8 +23,11 @@ class LiveRun:
 
 
 def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str = "hts",
-             during=None, duration_s: float | None = None) -> LiveRun:
-    """Teleop for the stand-in Quest's `motion` streamed for `seconds`; `during(teleop)` runs alongside."""
+             during=None, duration_s: float | None = None, sim_cameras: bool = False,
+             stop_when_streamed: bool = False) -> LiveRun:
+    """Teleop for the stand-in Quest's `motion` streamed for `seconds`; `during(teleop)` runs alongside.
+    `stop_when_streamed`: stop teleop half a second after the last frame (as an operator would),
+    however long the machine took to stream them, instead of after a fixed duration."""
     ready = threading.Event()
     box: dict = {}
 
@@ -31,7 +35,7 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
         box["cap"] = cap
         ready.set()
 
-    cfg = TeleopConfig(out=out, robot=f"127.0.0.1:{robot_port}", key_clutch=False,
+    cfg = TeleopConfig(out=out, robot=f"127.0.0.1:{robot_port}", key_clutch=False, sim_cameras=sim_cameras,
                        duration_s=duration_s or seconds + 4.0,  # slack for a busy machine
                        quest=QuestServerConfig(tcp_port=0, udp_port=None))
 
@@ -62,6 +66,9 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
     if during:
         during(teleop)
     streamer.join(seconds + 30)
+    if stop_when_streamed:
+        time.sleep(0.5)
+        cap.config.duration_s = 0.0  # the capture's wait loop stops at its next look
     th.join(seconds + 60)
     if "error" in box:
         raise box["error"]
