@@ -1,7 +1,8 @@
 """`levr demo`: the whole chain on the embedded default, with no hardware.
 
 sim robot server ─┐
-stand-in Quest ───┴─▶ levr teleop (3 rendered cameras) ─▶ session.mcap
+stand-in Quest ───┴─▶ levr teleop (sim state for 3 cameras) ─▶ session.mcap
+    ─▶ levr render (frames on simulation time) ─▶ session.cameras.mcap
     ─▶ levr export (LeRobot v3.0) ─▶ dataset/, reloaded with LeRobotDataset
     ─▶ levr retarget --compare (two parameter sets)  ─▶ retargeted/*.mcap + metric table
     ─▶ levr replay --to mujoco --render ─▶ replay.mp4 (+ replay.mcap)
@@ -9,7 +10,9 @@ stand-in Quest ───┴─▶ levr teleop (3 rendered cameras) ─▶ sessio
 
 Each step is the real `levr` command in a child process — exactly what a user would type, so the
 demo proves the commands, and every artefact comes with the one line that opens it. Child
-processes are stopped on every exit path (Ctrl-C included).
+processes are stopped on every exit path (Ctrl-C included). Nothing in it depends on the
+machine's speed: the cameras are drawn from the logged sim state, one frame per 1/30 s of
+simulated time, so a busy machine gets the same dataset, only later.
 """
 
 from __future__ import annotations
@@ -178,50 +181,41 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
     t0 = time.monotonic()
     try:
         dataset = out / "dataset"
-        for attempt in (1, 2):
-            _step("1/6 sim robot server + stand-in Quest → levr teleop (live, recorded, 3 rendered cameras)")
-            _live(out, session, seconds, children)
-            _step("2/6 export a LeRobot v3.0 dataset (the live actions), then reload it")
-            res = _run(["export", str(session), "--repo-id", REPO_ID, "--root", str(dataset)], logs / "export.log",
-                       check=False)
-            if res.returncode == 0:
-                break
-            if attempt == 2 or "refused" not in res.stdout:
-                raise UserError(f"the demo step `levr export` failed (exit {res.returncode}); its output is above")
-            # A refusal is export doing its job (a stalled camera is not padded); on a shared machine
-            # a stall can happen, so the demo records once more, as an operator would.
-            console.print("[yellow]the export refused this live session (reason above); recording it again")
-            for stale in (session, out / "robot_server.mcap", dataset, dataset.with_name(dataset.name + ".partial")):
-                if stale.is_dir():
-                    shutil.rmtree(stale)
-                else:
-                    stale.unlink(missing_ok=True)
+        _step("1/7 sim robot server + stand-in Quest → levr teleop (live, recorded with the sim's state)")
+        _live(out, session, seconds, children)
+        _step("2/7 draw the three cameras from the logged sim state, one frame per 1/30 s of sim time")
+        cameras = out / "session.cameras.mcap"
+        _run(["render", str(session)], logs / "render.log")
+        _step("3/7 export a LeRobot v3.0 dataset (the live actions, the rendered frames), then reload it")
+        _run(["export", str(session), "--cameras", str(cameras), "--repo-id", REPO_ID, "--root", str(dataset)],
+             logs / "export.log")
         console.print(_reload(dataset))
 
-        _step("3/6 re-retarget offline with a second parameter set, side by side")
+        _step("4/7 re-retarget offline with a second parameter set, side by side")
         derived = out / "retargeted"
         _run(["retarget", str(session), "--compare", *PARAMS, "--out", str(derived)], logs / "retarget.log")
         smooth = _derived_for(derived, PARAMS[1])
 
-        _step(f"4/6 replay the {PARAMS[1]} actions into MuJoCo, rendering the three cameras")
+        _step(f"5/7 replay the {PARAMS[1]} actions into MuJoCo, rendering the three cameras")
         video = out / "replay.mp4"
         _run(["replay", str(session), "--retargeted", str(smooth), "--to", "mujoco", "--render", str(video),
               "--log", str(out / "replay.mcap")], logs / "replay.log")
 
-        _step("5/6 a Rerun recording of the session and both retargeting runs")
+        _step("6/7 a Rerun recording of the session, its cameras and both retargeting runs")
         rrd = out / "session.rrd"
-        _run(["view", str(session), *sorted(str(p) for p in derived.glob("*.mcap")), "--save", str(rrd)],
+        _run(["view", str(session), str(cameras), *sorted(str(p) for p in derived.glob("*.mcap")), "--save", str(rrd)],
              logs / "view.log")
 
-        _step("6/6 the HTML report a lab reads to decide whether to keep a demonstration")
+        _step("7/7 the HTML report a lab reads to decide whether to keep a demonstration")
         html = out / "report.html"
-        _run(["report", str(session), "--out", str(html)], logs / "report.log")
+        _run(["report", str(session), str(cameras), "--out", str(html)], logs / "report.log")
     finally:
         children.stop_all()
 
     arts = [
         Artefact("live session (raw VR, cameras, 1 kHz robot state, commands)", session, f"levr info {session}"),
         Artefact("robot server's own 1 kHz log", out / "robot_server.mcap", f"levr info {out / 'robot_server.mcap'}"),
+        Artefact("camera frames drawn from the sim state", cameras, f"levr info {cameras}"),
         Artefact(f"offline retargeting ({' vs '.join(PARAMS)})", derived, f"levr info {derived}/*.mcap"),
         Artefact("LeRobot v3.0 dataset", dataset,
                  f"python -c \"from lerobot.datasets import LeRobotDataset as D; "

@@ -21,7 +21,8 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
                          text=True, env=env, timeout=900, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, (res.stdout + res.stderr)[-4000:]
     named = re.findall(r"^  (/\S+)$", res.stdout, flags=re.M)
-    assert len(named) == 8, res.stdout[-2000:]
+    assert len(named) == 9, res.stdout[-2000:]
+    assert "refused, not padded" not in res.stdout and "recording it again" not in res.stdout
     for p in named:
         assert os.path.exists(p), p
 
@@ -31,7 +32,11 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
     with LogFile(session) as lf:
         counts = {c.topic: c.count for c in lf.channels}
     assert counts[topics.VR_RIGHT_HAND] > 500 and counts[topics.RETARGET_ARM] == counts[topics.VR_RIGHT_HAND]
-    assert all(counts[topics.camera_image(c)] > 100 for c in ("overhead", "third_person", "wrist"))
+    assert counts[topics.SIM_STATE] > 10_000 and not any(t.startswith("/camera/") for t in counts)
+    with LogFile(out / "session.cameras.mcap") as lf:
+        frames = {c.topic: c.count for c in lf.channels}
+    n = {frames[topics.camera_image(c)] for c in ("overhead", "third_person", "wrist")}
+    assert len(n) == 1 and n.pop() > 300  # one frame per 1/30 s of sim time, the same for every view
     assert counts[topics.ROBOT_ARM_COMMAND] > 100
     derived = sorted((out / "retargeted").glob("*.mcap"))
     assert len(derived) == 2
@@ -42,6 +47,11 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
 
     ds = LeRobotDataset("local/levr_demo", root=out / "dataset", video_backend="pyav")
     assert ds.meta.total_episodes == 1 and len(ds) > 100
+    from levr_log.export.provenance import read_provenance
+
+    features = read_provenance(out / "dataset")["episodes"][0]["features"]
+    cams = [f for f in features if f["feature"].startswith("camera ")]
+    assert len(cams) == 3 and all(f["bad_ticks"] == f["filled_ticks"] == 0 for f in cams), cams
     assert np.isfinite(ds[len(ds) - 1]["action"].numpy()).all()
 
     with av.open(str(out / "replay.mp4")) as f:
