@@ -11,11 +11,12 @@ export HF_HUB_OFFLINE ?= 1
 export HF_HUB_DISABLE_TELEMETRY ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test bench lint proto models venv clean chromium
+.PHONY: demo test test-busy bench lint proto models venv clean chromium
 
 venv: $(STAMP)
 
 $(PY):
+	@echo "==> [1/3] creating $(VENV) with Python 3.12"
 	@$(PYTHON312) -c 'import sys; assert sys.version_info[:2] == (3, 12), f"need Python 3.12, found {sys.version.split()[0]} at {sys.executable}"'
 	$(PYTHON312) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
@@ -23,19 +24,28 @@ $(PY):
 PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr
 # The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name).
 $(STAMP): pyproject.toml $(addsuffix /pyproject.toml,$(PLUGINS)) | $(PY)
+	@echo "==> [2/3] installing levr, LeRobot (with a CUDA build of PyTorch: ~6.6 GB) and levr's LeRobot plugins into $(VENV); the first time this takes a few minutes"
 	$(PY) -m pip install --quiet --progress-bar off -e '.[dev]' $(addprefix -e ,$(PLUGINS))
 	@touch $@
+	@echo "==> [2/3] installed"
 
 demo: $(STAMP)
+	@echo "==> [3/3] levr demo: sim robot + stand-in Quest → live teleop → render → export → retarget → replay → view/report (about a minute)"
 	$(VENV)/bin/levr demo --out demo_out
 
 test: $(STAMP) chromium
+	@echo "==> [3/3] the test suite (about 13 minutes on 2 cores; the slowest tests run real LeRobot CLIs)"
 	$(PY) -m pytest -q
+
+# Both commands beside two CPU hogs: what a slower, busier machine of this kind does to them.
+test-busy: $(STAMP) chromium
+	tools/with-cpu-hogs 2 $(MAKE) --no-print-directory test
+	tools/with-cpu-hogs 2 $(MAKE) --no-print-directory demo
 
 # Headless Chromium for the report render test (tests/viz/test_chromium.py): Debian's package,
 # installed only when missing and only as root or with password-less sudo; otherwise that test skips.
 chromium:
-	@command -v chromium >/dev/null 2>&1 || { \
+	@command -v chromium >/dev/null 2>&1 || { echo "==> installing Debian's chromium (headless) for the report screenshot test"; \
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; \
 	  elif command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then SUDO="sudo -n"; \
 	  else echo "chromium is not installed and there is no root/sudo: the report render test will skip"; exit 0; fi; \
