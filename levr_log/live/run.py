@@ -61,7 +61,7 @@ def run_teleop(
     host, port = split_address(cfg.robot)
     try:
         # One reconnect attempt per request: the frame path must not sleep through a backoff.
-        client = RobotClient(host, port, secret=cfg.secret, reconnect_attempts=1)
+        client = RobotClient.shared(host, port, secret=cfg.secret, reconnect_attempts=1)
     except RobotError as e:
         raise UserError(f"teleop needs a robot: {e} (start one with `levr serve-robot`)") from None
     q = cfg.quest

@@ -1,7 +1,11 @@
 """RobotClient: talks to `levr serve-robot` (extended mode) or a lab's reference server.
 
 `HELLO` decides the mode: a reference server answers `ERROR Unknown command`, and the client then
-sticks to the five reference commands (no hand, state by polling). Fail-closed rules:
+sticks to the five reference commands (no hand, state by polling). A simple reference server is
+single-threaded and serves one connection at a time, so everything one process says to a server
+goes over one connection: `RobotClient.shared(host, port)` hands every user in the process (teleop,
+capture's state logging, replay, the LeRobot plugins) the same thread-safe client, and a reference
+server's state is polled with `GET_STATE` on that connection, between the commands. Fail-closed rules:
 - a target is checked (count, finite) *before* anything is sent; a bad one raises `InvalidTarget`
   and nothing goes on the wire — the robot keeps its last target and the server's watchdog holds
   it, which is how an exception upstream can never become an all-zero command;
@@ -14,8 +18,10 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
 from collections.abc import Iterator
+from typing import ClassVar
 
 import numpy as np
 
@@ -26,6 +32,8 @@ from levr_log.robot import protocol as P
 
 SECRET_ENV = "LEVR_ROBOT_SECRET"
 MOVE_TIMEOUT_S = 300.0  # MOVE_TO_START replies when the slow move has finished
+ONE_CONNECTION_HINT = ("a simple reference server serves one connection at a time: is another client "
+                       "(levr teleop, capture, replay, LeRobot) connected to it?")
 
 
 class RobotError(UserError):
@@ -85,6 +93,23 @@ def checked(values: object, n: int, what: str) -> np.ndarray:
 
 
 class RobotClient:
+    _registry: ClassVar[dict[tuple[str, int], RobotClient]] = {}
+    _registry_lock: ClassVar[threading.Lock] = threading.Lock()
+
+    @classmethod
+    def shared(cls, host: str = "127.0.0.1", port: int = 5000, **options) -> RobotClient:
+        """The process's one client (one connection) to `host:port`; each call must be paired with a
+        `close()`, and the connection closes with the last one. The first caller's options win."""
+        with cls._registry_lock:
+            c = cls._registry.get((host, port))
+            if c is not None:
+                c._users += 1
+                return c
+            c = cls(host, port, **options)
+            c._users = 1
+            cls._registry[(host, port)] = c
+            return c
+
     def __init__(
         self,
         host: str = "127.0.0.1",
@@ -100,6 +125,8 @@ class RobotClient:
         self.reconnect_attempts = reconnect_attempts
         self.info = P.ServerInfo.reference()
         self._conn: _Lines | None = None
+        self._lock = threading.RLock()  # one request and its reply at a time, from any thread
+        self._users = 0  # >0: a shared client (see `shared`)
         self.reconnects = 0
         self.last_sent_mono_ns = 0  # when the latest request left for the socket (latency reports)
         self.connect()
@@ -118,11 +145,15 @@ class RobotClient:
         return self.info.hand_dof
 
     def connect(self) -> None:
-        self.close()
-        try:
-            self._conn, self.info = self._open(self.timeout_s)
-        except OSError as e:
-            raise RobotError(f"cannot reach the robot server at {self.address} ({_why(e)})") from None
+        with self._lock:
+            self._disconnect()
+            try:
+                self._conn, self.info = self._open(self.timeout_s)
+            except TimeoutError:
+                raise RobotError(f"the robot server at {self.address} accepted the connection but did not answer "
+                                 f"within {self.timeout_s:g} s; {ONE_CONNECTION_HINT}") from None
+            except OSError as e:
+                raise RobotError(f"cannot reach the robot server at {self.address} ({_why(e)})") from None
 
     def _open(self, timeout_s: float) -> tuple[_Lines, P.ServerInfo]:
         conn = _Lines(self.host, self.port, timeout_s)
@@ -145,6 +176,17 @@ class RobotClient:
         return conn, info
 
     def close(self) -> None:
+        if self._users:
+            with self._registry_lock:
+                self._users -= 1
+                if self._users:
+                    return  # someone else in this process still talks over this connection
+                if self._registry.get((self.host, self.port)) is self:
+                    del self._registry[(self.host, self.port)]
+        with self._lock:
+            self._disconnect()
+
+    def _disconnect(self) -> None:
         if self._conn is not None:
             try:
                 self._conn.send("DISCONNECT")
@@ -163,22 +205,23 @@ class RobotClient:
     def request(self, line: str, timeout_s: float | None = None) -> str:
         """Send one line, return the reply; one reconnect-and-resend on a broken connection."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
-        for attempt in range(2):
-            try:
-                if self._conn is None:
-                    self._reconnect()
-                assert self._conn is not None
-                self._conn.send(line)
-                self.last_sent_mono_ns = time.monotonic_ns()
-                return self._conn.read(timeout_s)
-            except TimeoutError:
-                self._drop()
-                raise RobotError(f"the robot server at {self.address} did not answer "
-                                 f"{line.split()[0]} within {timeout_s:g} s") from None
-            except (OSError, ConnectionError) as e:
-                self._drop()
-                if attempt == 1:
-                    raise RobotError(f"lost the connection to the robot server at {self.address} ({_why(e)})") from None
+        with self._lock:
+            for attempt in range(2):
+                try:
+                    if self._conn is None:
+                        self._reconnect()
+                    assert self._conn is not None
+                    self._conn.send(line)
+                    self.last_sent_mono_ns = time.monotonic_ns()
+                    return self._conn.read(timeout_s)
+                except TimeoutError:
+                    self._drop()
+                    raise RobotError(f"the robot server at {self.address} did not answer "
+                                     f"{line.split()[0]} within {timeout_s:g} s") from None
+                except (OSError, ConnectionError) as e:
+                    self._drop()
+                    if attempt == 1:
+                        raise RobotError(f"lost the connection to the robot server at {self.address} ({_why(e)})") from None
         raise AssertionError("unreachable")
 
     def _drop(self) -> None:
@@ -256,7 +299,8 @@ class RobotClient:
         return self._parse(P.parse_sim_scene, self.request("SIM_SCENE"))
 
     def subscribe(self, rate_hz: float) -> Subscription:
-        """State samples at `rate_hz` on a connection of their own (polled on a reference server)."""
+        """State samples at `rate_hz`: a stream on a connection of its own from levr's server; from a
+        reference server, `GET_STATE` polled on this client's connection between its commands."""
         return Subscription(self, rate_hz)
 
     def _parse(self, parse, reply: str):
@@ -269,7 +313,12 @@ class RobotClient:
 
 
 class Subscription:
-    """Iterator of StreamSamples; `close()` (or leaving a `with`) ends it."""
+    """Iterator of StreamSamples; `close()` (or leaving a `with`) ends it.
+
+    Polling a reference server shares the client's one connection with its commands: each poll
+    waits for the command in flight, and after each poll the connection is left free for at least as
+    long as the poll took, so commands never queue behind polls. The rate is therefore at most
+    `rate_hz` and at most half the round-trip rate; `achieved_hz` says what it was."""
 
     def __init__(self, client: RobotClient, rate_hz: float) -> None:
         self.client = client
@@ -277,15 +326,25 @@ class Subscription:
         self.hand_dof = client.hand_dof
         self.polled = "stream" not in client.info.caps
         self._closed = False
+        self._conn: _Lines | None = None
+        self.polls = 0
+        self._t_first = self._t_last = 0
+        if self.polled:
+            return
         try:
             self._conn, _ = client._open(client.timeout_s)
-            if not self.polled:
-                self._conn.send(f"SUBSCRIBE {rate_hz:g}")
-                reply = self._conn.read(client.timeout_s)
-                if reply != "OK":
-                    raise RobotRefused(f"the robot server at {client.address} refused SUBSCRIBE: {reply}")
+            self._conn.send(f"SUBSCRIBE {rate_hz:g}")
+            reply = self._conn.read(client.timeout_s)
+            if reply != "OK":
+                raise RobotRefused(f"the robot server at {client.address} refused SUBSCRIBE: {reply}")
         except OSError as e:
             raise RobotError(f"cannot open a state stream to {client.address} ({_why(e)})") from None
+
+    @property
+    def achieved_hz(self) -> float:
+        """Samples per second so far (polled: what the round trip allowed)."""
+        span = (self._t_last - self._t_first) / 1e9
+        return (self.polls - 1) / span if self.polls > 1 and span > 0 else 0.0
 
     def __iter__(self) -> Iterator[P.StreamSample]:
         return self._polled() if self.polled else self._streamed()
@@ -302,24 +361,31 @@ class Subscription:
                 yield P.parse_stream(line, self.hand_dof)
 
     def _polled(self) -> Iterator[P.StreamSample]:
-        period = 1.0 / self.rate_hz
-        tick, nxt = 0, time.monotonic()
+        period_ns = round(1e9 / self.rate_hz)
+        nxt = time.monotonic_ns()
         e = np.zeros(0)
         while not self._closed:
+            t0 = time.monotonic_ns()
             try:
-                self._conn.send("GET_STATE")
-                s = P.parse_state(self._conn.read(self.client.timeout_s))
-            except (OSError, ConnectionError, P.ProtocolError):
+                s = self.client.get_state()  # on the command connection, between the commands
+            except RobotError as err:
                 if self._closed:
                     return
-                raise RobotError(f"polling state from {self.client.address} failed") from None
-            yield P.StreamSample(tick, time.monotonic_ns(), s.q, s.dq, np.zeros(P.ARM_DOF), s.T_base_ee, e, e, e)
-            tick += 1
-            nxt += period
-            time.sleep(max(0.0, nxt - time.monotonic()))
+                raise RobotError(f"polling state from {self.client.address} failed ({err})") from None
+            t1 = time.monotonic_ns()
+            if not self.polls:
+                self._t_first = t1
+            self._t_last = t1
+            # The server read its state somewhere inside the round trip: the middle is the best guess.
+            yield P.StreamSample(self.polls, (t0 + t1) // 2, s.q, s.dq, np.zeros(P.ARM_DOF), s.T_base_ee, e, e, e)
+            self.polls += 1
+            nxt = max(nxt + period_ns, t1 + (t1 - t0))
+            time.sleep(max(0, nxt - time.monotonic_ns()) / 1e9)
 
     def close(self) -> None:
         self._closed = True
+        if self._conn is None:
+            return
         try:
             self._conn.sock.shutdown(socket.SHUT_RDWR)
         except OSError:

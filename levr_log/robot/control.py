@@ -25,6 +25,10 @@ from levr_log.robot.limits import MOVE_TO_START_SCALE, JointLimits
 from levr_log.robot.protocol import SimSample, StreamSample
 
 WATCHDOG_S = 0.5
+# A device-smoothed MOVE_TO_START is done when the device's motion has ended this close to the
+# target (its velocities are not used: a simulated FR3 reports noisy ones at rest).
+MOVE_DONE_RAD = 2e-3
+MOVE_SETTLE_S = 0.3
 _RESYNC_BEHIND_NS = 100_000_000  # further behind than this, real time is re-anchored, not chased
 
 
@@ -50,11 +54,13 @@ class LoopEvent:
 
 
 class _Move:
-    """A MOVE_TO_START in progress: the requesting thread waits on `done`; `ok` says how it ended."""
+    """A MOVE_TO_START in progress: the requesting thread waits on `done`; `ok` says how it ended,
+    `reason` why it failed."""
 
     def __init__(self) -> None:
         self.done = threading.Event()
         self.ok = False
+        self.reason = "move interrupted: another command or a hold came first"
 
 
 class ControlLoop:
@@ -85,6 +91,7 @@ class ControlLoop:
         self._pending_hold: str | None = None
         self._pending_move: tuple[np.ndarray, _Move] | None = None
         self._move: tuple[np.ndarray, _Move] | None = None
+        self._near_ticks = 0  # ticks a device-smoothed move has rested at its target
         self._owner: int | None = None
         self._last_cmd_mono = 0.0
         self._latest: Tick | None = None
@@ -219,6 +226,7 @@ class ControlLoop:
         if move is not None:
             self._end_move(False)
             self._move = move
+            self._near_ticks = 0
             self._arm_target(move[0], slow=True)
             self._emit("move_to_start", "")
         if arm is not None:
@@ -228,9 +236,8 @@ class ControlLoop:
             self.hand.set_target(hand)
         self.arm.step()
         self.hand.step()
-        if self._move is not None and not self._arm_moving(self._move[0]):
-            self._end_move(True)
-            self._emit("move_done", "")
+        if self._move is not None:
+            self._check_move(self._move[0])
         self.backend.command(self.arm.q, self.arm.dq, self.hand.q, self.hand.dq)
         reading = self.backend.step()
         self.tick += 1
@@ -243,11 +250,26 @@ class ControlLoop:
         else:
             self.arm.set_target(q, MOVE_TO_START_SCALE if slow else 1.0)
 
-    def _arm_moving(self, target: np.ndarray) -> bool:
+    def _check_move(self, target: np.ndarray) -> None:
+        """End a MOVE_TO_START that arrived (or that the device aborted)."""
         if not self.backend.smooths_arm:
-            return self.arm.moving
-        r = self._reading
-        return r is None or bool(np.abs(r.q - target).max() > 1e-3 or np.abs(r.dq).max() > 1e-3)
+            if not self.arm.moving:
+                self._end_move(True)
+                self._emit("move_done", "")
+            return
+        running, err = self.backend.motion_status()
+        if err:
+            # The device gave up (a reflex, a lost connection): the waiting client hears why, now.
+            self._end_move(False, f"the robot aborted the move: {err}")
+            self._emit("hold", f"the robot aborted the move: {err}")
+            return
+        near = self._reading is not None and np.abs(self._reading.q - target).max() <= MOVE_DONE_RAD
+        self._near_ticks = self._near_ticks + 1 if near else 0
+        # Arrived: the device's motion ended there, or the joints have rested there a while (a
+        # device may keep "moving" towards a target its servo error never quite lets it reach).
+        if near and (not running or self._near_ticks * self.period_s >= MOVE_SETTLE_S):
+            self._end_move(True)
+            self._emit("move_done", "")
 
     def _stop_all(self, reason: str) -> None:
         if self.backend.smooths_arm:
@@ -256,9 +278,11 @@ class ControlLoop:
         self.hand.stop()
         self._emit("hold", reason)
 
-    def _end_move(self, ok: bool) -> None:
+    def _end_move(self, ok: bool, reason: str = "") -> None:
         if self._move is not None:
             self._move[1].ok = ok
+            if reason:
+                self._move[1].reason = reason
             self._move[1].done.set()
             self._move = None
 

@@ -130,8 +130,9 @@ class RobotServer:
         session = _Connection(self, cid, conn, f"{peer[0]}:{peer[1]}")
         if self.log:
             self.log.note(pb.SessionEvent.CLIENT_CONNECTED, session.peer, source=f"robot/conn{cid}")
+        how = "ended"
         try:
-            session.run()
+            how = session.run()
         finally:
             session.end_stream()
             self.loop.owner_gone(cid)
@@ -142,7 +143,7 @@ class RobotServer:
             except OSError:
                 pass
             if self.log:
-                self.log.note(pb.SessionEvent.CLIENT_DISCONNECTED, session.peer, source=f"robot/conn{cid}")
+                self.log.note(pb.SessionEvent.CLIENT_DISCONNECTED, f"{session.peer}: {how}", source=f"robot/conn{cid}")
 
 
 class _Connection:
@@ -162,24 +163,28 @@ class _Connection:
         with self._send_lock:
             self.conn.sendall(line.encode("ascii") + b"\n")
 
-    def run(self) -> None:
+    def run(self) -> str:
+        """Serve until the client goes; returns how it went (for the disconnect note)."""
         buf = b""
         while True:
             try:
                 chunk = self.conn.recv(65536)
-            except OSError:
-                return
+            except OSError as e:
+                return f"gone ({e.strerror or type(e).__name__})"
             if not chunk:
-                return
+                return "closed"
             buf += chunk
-            while b"\n" in buf:
-                raw, buf = buf.split(b"\n", 1)
-                recv_ns = time.monotonic_ns()
-                if not self.handle(raw.rstrip(b"\r"), recv_ns):
-                    return
-            if len(buf) > P.MAX_LINE_BYTES:
-                self.send(P.error_line(f"line too long: over {P.MAX_LINE_BYTES} bytes without a newline"))
-                return
+            try:
+                while b"\n" in buf:
+                    raw, buf = buf.split(b"\n", 1)
+                    recv_ns = time.monotonic_ns()
+                    if not self.handle(raw.rstrip(b"\r"), recv_ns):
+                        return "disconnected"
+                if len(buf) > P.MAX_LINE_BYTES:
+                    self.send(P.error_line(f"line too long: over {P.MAX_LINE_BYTES} bytes without a newline"))
+                    return "sent a line that was too long"
+            except OSError as e:  # the client vanished while we replied: a disconnect like any other
+                return f"went away during a reply ({e.strerror or type(e).__name__})"
 
     def handle(self, raw: bytes, recv_ns: int) -> bool:
         """Reply to one line; False ends the connection."""
@@ -252,7 +257,7 @@ class _Connection:
         while not move.done.wait(0.05):
             if not self.loop.running:
                 return P.error_line("the control loop stopped")
-        return ok.line() if move.ok else P.error_line("move interrupted: another command or a hold came first")
+        return ok.line() if move.ok else P.error_line(move.reason)
 
     def do_stop(self, req: P.Request, recv_ns: int) -> str:
         self.loop.hold("stop")

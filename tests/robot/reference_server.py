@@ -5,6 +5,9 @@ before streaming, targets beyond limits accepted (it only warns), 0.5 s hold.
 The arm is a fake that behaves like one: it moves toward the target at the reference's
 velocity limits and reports `O_T_EE` column-major from GeoFIK's forward kinematics. Its line
 handling is correct (the real one's first-token-per-recv quirk is not copied; its replies are).
+Like the real single-threaded server, it serves **one connection at a time**: a second client's
+TCP connection is accepted by the kernel (the listen backlog) but gets no reply until the first
+one has gone.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ class ReferenceServer:
         self._t = time.monotonic()
         self._conns: list[socket.socket] = []
         self._closing = False
+        self.connections_served = 0
         threading.Thread(target=self._accept, daemon=True).start()
 
     def _advance(self) -> np.ndarray:
@@ -61,7 +65,8 @@ class ReferenceServer:
             except OSError:
                 return
             self._conns.append(c)
-            threading.Thread(target=self._serve, args=(c,), daemon=True).start()
+            self._serve(c)  # in this thread: the next connection waits until this one is done
+            self.connections_served += 1
 
     def drop_clients(self) -> None:
         """Close every client connection (a server restart, a cable pulled)."""

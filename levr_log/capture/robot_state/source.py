@@ -1,6 +1,8 @@
 """Robot state from the robot I/O server: a `SUBSCRIBE` stream on a connection of its own
 (`levr_log.robot.client`), logged as `/robot/arm/joint_state` (with O_T_EE) and
-`/robot/hand/joint_state`. A reference server (no extensions) is polled with `GET_STATE`.
+`/robot/hand/joint_state`. A reference server (no extensions) is polled with `GET_STATE` on the one
+connection this process holds to it (`RobotClient.shared`: live mode's commands use it too, because
+such a server serves one connection at a time).
 
 `log_time` is when the sample reached capture; `publish_time` is when the server's loop took
 it, moved onto the host clock by the smallest receive-minus-server-time offset seen so far (a
@@ -25,7 +27,9 @@ from levr_log.robot.client import RobotClient, RobotError
 from levr_log.robot.protocol import StreamSample
 
 Emit = Callable[..., bool | None]  # emit(topic, msg, mono_ns, publish_mono_ns=None)
-_POLL_MAX_HZ = 200.0  # request/reply polling of a reference server
+# A reference server is polled with GET_STATE on the one connection levr holds to it, between the
+# commands: at most this rate, and at most half the round-trip rate (levr_log/robot/client.py).
+_POLL_MAX_HZ = 1000.0
 _RETRY_S = 1.0
 _HAND_EFFORT_UNIT = {"xhand": "mA", "sim": "Nm"}
 _TRICKLE_LINES = 4
@@ -168,7 +172,7 @@ class RobotStateSource:
         """Say HELLO now, so a wrong address fails before the recording starts; the stream
         itself starts with `start` (a backlog before the reader runs would cost samples)."""
         try:
-            self.client = RobotClient(self.host, self.port, timeout_s=self.config.timeout_s)
+            self.client = RobotClient.shared(self.host, self.port, timeout_s=self.config.timeout_s)
             if self.config.sim_rate_hz:
                 if P.SIM_CAP not in self.client.info.caps:
                     raise UserError(
@@ -206,6 +210,8 @@ class RobotStateSource:
     def counters(self) -> dict[str, int]:
         with self._lock:
             out = dict(self._counts)
+        if self._sub is not None and getattr(self._sub, "polled", False):
+            out["robot/poll_rate_hz"] = round(self._sub.achieved_hz)  # what the round trip allowed
         bad = getattr(self._sub, "bad_lines", 0)
         if bad:
             out["robot/bad_lines"] = out.get("robot/bad_lines", 0) + bad
@@ -217,7 +223,7 @@ class RobotStateSource:
 
     # -- connection -----------------------------------------------------------------------------
     def _open(self) -> None:
-        client = self.client or RobotClient(self.host, self.port, timeout_s=self.config.timeout_s)
+        client = self.client or RobotClient.shared(self.host, self.port, timeout_s=self.config.timeout_s)
         self.client = None
         try:
             extended = "stream" in client.info.caps
@@ -228,7 +234,8 @@ class RobotStateSource:
             raise
         self.client, self._sub = client, sub
         self._last_tick = None
-        mode = f"stream at {rate:g} Hz" if extended else f"GET_STATE polling at {rate:g} Hz (reference server)"
+        mode = (f"stream at {rate:g} Hz" if extended else
+                f"GET_STATE polled on the command connection, up to {rate:g} Hz as the round trip allows (reference server)")
         self._event(pb.SessionEvent.CLIENT_CONNECTED, f"{client.address}, backend {client.info.backend}, {mode}")
 
     def _close(self) -> None:

@@ -68,6 +68,11 @@ class Backend(ABC):
     def set_arm_target(self, q_arm: np.ndarray | None, slow: bool = False) -> None:  # noqa: B027
         """Only for `smooths_arm` backends: a new target (None: controlled stop)."""
 
+    def motion_status(self) -> tuple[bool, str | None]:
+        """Only for `smooths_arm` backends: (the device's own motion is still running, why it aborted
+        the motion if it did)."""
+        return False, None
+
     def apply_limits(self, arm: JointLimits) -> None:  # noqa: B027
         """Only for `smooths_arm` backends: the v/a/j limits their own generator must keep."""
 

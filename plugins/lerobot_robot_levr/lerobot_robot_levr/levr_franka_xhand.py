@@ -89,7 +89,7 @@ class LevrFrankaXHand(Robot):
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
         cfg = self.config
         try:
-            client = RobotClient(cfg.host, cfg.port, secret=cfg.secret)
+            client = RobotClient.shared(cfg.host, cfg.port, secret=cfg.secret)
         except RobotError as e:
             raise ConnectionError(f"{e} (start one with `levr serve-robot`)") from None
         if client.hand_dof != HAND_DOF:

@@ -140,7 +140,7 @@ class LevrVR(Teleoperator):
         cfg = self.config
         host, port = split_address(cfg.robot)
         try:
-            self.client = RobotClient(host, port, secret=cfg.secret)
+            self.client = RobotClient.shared(host, port, secret=cfg.secret)
         except RobotError as e:
             raise ConnectionError(f"levr_vr anchors on the robot's measured pose: {e}") from None
         self.clock = SessionClock()

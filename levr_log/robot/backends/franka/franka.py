@@ -152,6 +152,13 @@ class FrankaBackend(Backend):
         # A new asynchronous motion replaces the running one; franky replans from the current state.
         r.move(f.JointMotion(f.JointState(q.tolist())), asynchronous=True)
 
+    def motion_status(self) -> tuple[bool, str | None]:
+        try:
+            return bool(self._robot.poll_motion()), None
+        except self._franky.ControlException as e:
+            self._stopped = True  # the next target clears the error first
+            return False, (str(e).splitlines()[0] if str(e) else type(e).__name__)
+
     def command(self, q_arm, dq_arm, q_hand, dq_hand) -> None:
         pass  # franky follows the targets given to set_arm_target
 
