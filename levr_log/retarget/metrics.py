@@ -155,6 +155,8 @@ def _holds(reasons: np.ndarray) -> dict[str, int]:
 
 def _peaks(t_s: np.ndarray, q: np.ndarray) -> tuple[float, float, float]:
     """Max |velocity|, |acceleration|, |jerk| over joints and frames (backward differences)."""
+    if q.ndim != 2 or q.shape[1] == 0:
+        return 0.0, 0.0, 0.0  # no joints in the group (an arm without an end effector)
     keep = np.concatenate([[True], np.diff(t_s) > 0])  # equal log times carry no derivative
     t_s, q = t_s[keep], q[keep]
     out = []

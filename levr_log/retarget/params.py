@@ -10,22 +10,17 @@ output records exactly what produced it.
 
 from __future__ import annotations
 
-import difflib
-import hashlib
-import json
-import math
 import os
-import re
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
+from levr_log import config
+from levr_log.config import Strict as _Strict
 from levr_log.errors import UserError
-from levr_log.models import DEFAULT_MOUNT, franka
 
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
 DEFAULT_PARAMS = PARAMS_DIR / "xhand_franka.yaml"
@@ -37,14 +32,17 @@ class ParamsError(UserError):
 
 
 Vec3 = Annotated[tuple[float, ...], Field(min_length=3, max_length=3)]
-Vec7 = Annotated[tuple[float, ...], Field(min_length=7, max_length=7)]
 Pair = Annotated[tuple[float, ...], Field(min_length=2, max_length=2)]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+Weights = Annotated[tuple[float, ...], Field(min_length=1, max_length=32)] | None
 
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+# What the embodiment owns now (levr_log/embodiment): a parameter file that still names it is told.
+config.MOVED.update({
+    "arm.home_rad": "belongs to the embodiment (`arm.home_rad` in its YAML; see `levr embodiments`)",
+    "arm.neutral_rad": "belongs to the embodiment (`arm.neutral_rad` in its YAML; see `levr embodiments`)",
+    "arm.mount": "belongs to the embodiment (`end_effector.mount` in its YAML; see `levr embodiments`)",
+})
 
 
 class ArmWeights(_Strict):
@@ -55,11 +53,23 @@ class ArmWeights(_Strict):
     continuity: NonNegative = 2.0
 
 
-class MountParams(_Strict):
-    """Pose of the XHand base in the Franka flange frame (see levr_log.models.mount)."""
+class NumericIKParams(_Strict):
+    """Tuning of the numerical IK (levr_log/retarget/ik/numeric): damped, joint-limited,
+    prioritised Gauss–Newton — position first, then orientation, then posture/continuity."""
 
-    xyz_m: Vec3 = DEFAULT_MOUNT.xyz
-    rpy_rad: Vec3 = DEFAULT_MOUNT.rpy
+    damping: Annotated[float, Field(gt=0, le=1)] = 1e-3
+    max_iterations: Annotated[int, Field(ge=1, le=1000)] = 30
+    # extra seeded starts on a cold solve: with 16, 0 of 300 random reachable poses were missed on
+    # the FER, UR5 and SO-101 (with 8: 1–2 of 300, orientation stuck against a joint limit)
+    cold_restarts: Annotated[int, Field(ge=0, le=64)] = 16
+    tolerance_mm: Positive = 0.5
+    tolerance_deg: Positive = 0.25
+    step_limit_rad: Annotated[float, Field(gt=0, le=3)] = 0.5  # per iteration, per joint
+    posture_weight: NonNegative = 1e-3  # pull towards the neutral pose, in the null space
+    continuity_weight: NonNegative = 1e-2  # pull towards the previous solution, in the null space
+    # An arm with fewer than 6 joints cannot follow every orientation: position first, and the
+    # orientation as far as it goes (its error is reported, not a hold) up to this many degrees.
+    underactuated_orientation_tolerance_deg: Annotated[float, Field(gt=0, le=180)] = 180.0
 
 
 class ArmParams(_Strict):
@@ -67,11 +77,10 @@ class ArmParams(_Strict):
     vr_to_base: tuple[Vec3, Vec3, Vec3] = ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
     scale: Annotated[float, Field(gt=0, le=10)] = 1.0
     max_displacement_m: Positive = 0.75
-    home_rad: Vec7 = tuple(franka.Q_HOME_RAD)
-    neutral_rad: Vec7 = tuple(franka.Q_HOME_RAD)
     weights: ArmWeights = ArmWeights()
-    neutral_joint_weights: Vec7 = (1.0,) * 7
-    continuity_joint_weights: Vec7 = (1.0,) * 7
+    # Per-joint weights of the neutral and continuity distances (default: all 1; as many as the arm's joints).
+    neutral_joint_weights: Weights = None
+    continuity_joint_weights: Weights = None
     # Near-previous q7 search while tracking: sample spacing and how far it may walk per frame.
     track_step_rad: Annotated[float, Field(gt=0, le=0.5)] = 0.02
     track_window_rad: Annotated[float, Field(gt=0, le=3)] = 0.15
@@ -82,27 +91,46 @@ class ArmParams(_Strict):
     fk_tol_mm: Positive = 0.1
     fk_tol_deg: Positive = 0.05
     limit_margin_rad: NonNegative = 0.02
-    mount: MountParams = MountParams()
+    # While tracking, GeoFIK candidates that move any joint further than this in one frame are passed
+    # over while a nearer one exists: J's neutral term can otherwise flip the arm to another branch
+    # in a 2 mm step (0.3–1.4 rad jumps measured on joint-space paths). None: off, as recorded.
+    max_joint_step_rad: Annotated[float, Field(gt=0, le=3)] | None = None
+    numeric: NumericIKParams = NumericIKParams()
 
     @model_validator(mode="after")
     def _check(self) -> ArmParams:
         M = np.array(self.vr_to_base)
         if not np.allclose(M @ M.T, np.eye(3), atol=1e-6):
             raise ValueError("arm.vr_to_base: must be an orthogonal 3×3 matrix (a rotation or a reflection)")
-        for key in ("home_rad", "neutral_rad"):
-            q = np.array(getattr(self, key))
-            bad = np.flatnonzero((q < franka.Q_MIN_RAD) | (q > franka.Q_MAX_RAD))
-            if bad.size:
-                j = int(bad[0])
-                raise ValueError(
-                    f"arm.{key}: joint {j + 1} = {q[j]} is outside the Franka limits "
-                    f"[{franka.Q_MIN_RAD[j]}, {franka.Q_MAX_RAD[j]}]"
-                )
         return self
 
     @cached_property
     def M(self) -> np.ndarray:
         return np.array(self.vr_to_base, dtype=float)
+
+    def joint_weights(self, which: str, dof: int) -> np.ndarray:
+        """The neutral or continuity joint weights for an arm with `dof` joints (a ParamsError if the
+        file gave another number)."""
+        w = getattr(self, f"{which}_joint_weights")
+        if w is None:
+            return np.ones(dof)
+        if len(w) != dof:
+            raise ParamsError(f"arm.{which}_joint_weights has {len(w)} values, but the arm has {dof} joints")
+        return np.asarray(w, dtype=float)
+
+
+class GripperParams(_Strict):
+    """Thumb–index distance of the (scaled) human hand → gripper opening, linear between these."""
+
+    closed_dist_m: NonNegative = 0.02
+    open_dist_m: Positive = 0.09
+    filter_alpha: Annotated[float, Field(gt=0, le=1)] = 0.6
+
+    @model_validator(mode="after")
+    def _check(self) -> GripperParams:
+        if self.open_dist_m <= self.closed_dist_m:
+            raise ValueError("gripper.open_dist_m: must be larger than gripper.closed_dist_m")
+        return self
 
 
 class HandParams(_Strict):
@@ -123,7 +151,9 @@ class HandParams(_Strict):
     weight_free: NonNegative = 1.0
     weight_thumb_pinch: NonNegative = 200.0
     weight_finger_pinch: NonNegative = 400.0
-    weight_wrist: NonNegative = 15.0
+    # wrist → fingertip vectors; None: dex-retargeting's rule, the number of vectors (15 for five
+    # fingers, 10 for four)
+    weight_wrist: NonNegative | None = None
     huber_delta_m: Positive = 0.03
     regularization: NonNegative = 4e-3
     # Tighter than dex-retargeting's 1e-6: per frame never worse than it (see dexpilot.py).
@@ -151,29 +181,21 @@ class RetargetParams(_Strict):
     clutch_on_left_fist: bool = True
     arm: ArmParams = ArmParams()
     hand: HandParams = HandParams()
+    gripper: GripperParams = GripperParams()
 
     def canonical_json(self) -> str:
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return config.canonical_json(self)
 
     @cached_property
     def hash(self) -> str:
         """sha256 of the canonical JSON of the resolved parameters."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+        return config.content_hash(self)
 
     def to_yaml(self) -> str:
         """The resolved parameters as YAML (loading it gives the same hash)."""
+        import yaml
+
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=True, default_flow_style=None)
-
-
-class _Loader(yaml.SafeLoader):
-    """YAML 1.1 reads `1e-4` as a string; parameter files are full of such numbers."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$"),
-    list("-+0123456789"),
-)
 
 
 def shipped_params() -> list[Path]:
@@ -204,64 +226,11 @@ def load_params(spec: str | os.PathLike[str] = DEFAULT_PARAMS) -> RetargetParams
 
 
 def parse_params(text: str, source: str = "<params>") -> RetargetParams:
-    try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 — a SafeLoader subclass
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ParamsError(f"{source}: is not valid YAML{where} ({getattr(e, 'problem', None) or e})") from None
+    data = config.load_yaml(text, source, ParamsError)
     if not isinstance(data, dict):
         raise ParamsError(f"{source}: must be a YAML mapping of parameters (starting with `version: {VERSION}`)")
     if "version" not in data:
         raise ParamsError(f"{source}: missing key 'version' (this levr reads version {VERSION})")
     if data["version"] != VERSION:
         raise ParamsError(f"{source}: 'version' is {data['version']!r}, but this levr reads version {VERSION}")
-    _reject_non_finite(data, source, "")
-    try:
-        return RetargetParams.model_validate_json(json.dumps(data, default=str))
-    except ValidationError as e:
-        raise ParamsError(_sentence(e, source)) from None
-
-
-def _reject_non_finite(node: Any, source: str, loc: str) -> None:
-    if isinstance(node, float) and not math.isfinite(node):
-        raise ParamsError(f"{source}: '{loc}' must be a finite number (got {node})")
-    if isinstance(node, dict):
-        for k, v in node.items():
-            _reject_non_finite(v, source, f"{loc}.{k}" if loc else str(k))
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            _reject_non_finite(v, source, f"{loc}[{i}]")
-
-
-def _sentence(e: ValidationError, source: str) -> str:
-    err = e.errors(include_url=False)[0]
-    parts = [str(p) for p in err["loc"]]
-    key = ".".join(p for p in parts if not p.isdigit())
-    index = "".join(f"[{p}]" for p in parts if p.isdigit())
-    where = f"'{key}{index}'"
-    kind = err["type"]
-    if kind == "extra_forbidden":
-        parent, _, leaf = key.rpartition(".")
-        known = _known_keys(parent)
-        close = difflib.get_close_matches(leaf, known, n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else f" (known keys: {', '.join(sorted(known))})"
-        return f"{source}: unknown key {where}{hint}"
-    if kind == "missing":
-        return f"{source}: missing key {where}"
-    if kind == "value_error":
-        return f"{source}: {str(err['ctx']['error'])}"
-    msg = err["msg"].replace("Input should be", "must be").replace("Tuple should have", "must have")
-    got = err.get("input")
-    return f"{source}: {where} {msg[0].lower() + msg[1:]} (got {got!r})"
-
-
-def _known_keys(parent: str) -> list[str]:
-    model: type[BaseModel] = RetargetParams
-    for part in [p for p in parent.split(".") if p]:
-        field = model.model_fields.get(part)
-        ann = getattr(field, "annotation", None)
-        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
-            return []
-        model = ann
-    return list(model.model_fields)
+    return config.validate(RetargetParams, data, source, ParamsError)

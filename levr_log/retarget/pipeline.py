@@ -3,9 +3,11 @@ offline retargeting replays a file through.
 
 `step(topic, msg, log_time_ns)` takes `/vr/*_hand` and `/session/events` messages in log-time
 order and returns `/retarget/arm` + `/retarget/hand` messages for each tracking frame of the
-configured hand. Anchoring (docs/architecture.md): the arm anchors on the 7 joint values of the
-latest ANCHOR event, else on the current target (the parameters' home pose before the first
-frame); it re-anchors after an ANCHOR event, a RECENTRE, the end of a clutch and `reset()`.
+configured hand, for the embodiment it is given (levr_log/embodiment: which arm joints, which IK
+plugin, which end effector — `/retarget/hand` carries a hand's or a gripper's joints). Anchoring
+(docs/architecture.md): the arm anchors on the joint values of the latest ANCHOR event, else on
+the current target (the embodiment's home pose before the first frame); it re-anchors after an
+ANCHOR event, a RECENTRE, the end of a clutch and `reset()`.
 A clutch (CLUTCH_ENGAGED … CLUTCH_RELEASED, or the legacy left fist closed) holds both branches.
 
 Holds repeat the last targets with a reason; they are never zeros. `compute_ns` is the only
@@ -21,14 +23,13 @@ from collections import Counter
 import numpy as np
 from google.protobuf.message import Message
 
+from levr_log.embodiment import Robot, load_embodiment
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
-from levr_log.retarget.arm import Q_MAX, Q_MIN, ArmIK, ArmSolution
+from levr_log.retarget.ee import HandOutput, make_branch
 from levr_log.retarget.frames import Anchor, intent_target, matrix_to_quat, pose_matrix, quat_to_matrix
-from levr_log.retarget.hand import HandBranch, HandOutput
+from levr_log.retarget.ik import ArmSolution, make_ik
 from levr_log.retarget.params import RetargetParams
-from levr_log.retarget.xhand_model import XHandModel
 
 _EV = pb.SessionEvent
 _FIST_CLOSED = pb.HandTracking.FIST_CLOSED
@@ -39,13 +40,17 @@ _MAX_LANDMARK_M = 1.0
 
 
 class RetargetPipeline:
-    def __init__(self, params: RetargetParams, *, hand_model: XHandModel | None = None) -> None:
+    def __init__(self, params: RetargetParams, robot: Robot | None = None) -> None:
         self.params = params
+        self.robot = robot if robot is not None else load_embodiment()
         self.hand_topic = topics.HAND_TOPICS[params.side]
-        self.arm = ArmIK(params.arm)
-        self.hand = HandBranch(params.hand, params.side, hand_model)
+        self.arm = make_ik(self.robot, params.arm)
+        self.hand = make_branch(self.robot, params)
         self._side = pb.LEFT if params.side == "left" else pb.RIGHT
-        self._home = np.asarray(params.arm.home_rad, dtype=float)
+        self._home = np.asarray(self.robot.home_arm, dtype=float)
+        self._lo, self._hi = self.robot.arm_limits.q_min, self.robot.arm_limits.q_max
+        self._arm_names = list(self.robot.arm_joints)
+        self._ee_names = list(self.robot.ee_joints)
         self.counters: Counter[str] = Counter()
         self.reset()
 
@@ -56,7 +61,7 @@ class RetargetPipeline:
         self._anchor: Anchor | None = None
         self._next_anchor_q: np.ndarray | None = None
         self._q_arm = self._home.copy()  # the last arm target: what a hold repeats
-        self._q7: float | None = None  # None: the next solve runs the grid
+        self._cold = True  # the next solve searches afresh (first frame, re-anchor, after a failure)
         self._clutch_event = False
         self._clutch_fist = False
         self._was_clutched = False
@@ -78,7 +83,7 @@ class RetargetPipeline:
         kind = ev.kind
         if kind == _EV.ANCHOR:
             q = np.asarray(ev.values, dtype=float)
-            if q.shape != (7,) or not np.isfinite(q).all() or ((q < Q_MIN) | (q > Q_MAX)).any():
+            if q.shape != self._home.shape or not np.isfinite(q).all() or ((q < self._lo) | (q > self._hi)).any():
                 self.counters["anchor_event_ignored"] += 1
                 return
             self._next_anchor_q = q
@@ -128,15 +133,14 @@ class RetargetPipeline:
             q_a = self._next_anchor_q if self._next_anchor_q is not None else self._q_arm
             T = self.arm.fk_tool(q_a)
             self._anchor = Anchor(p_vr, q_vr, T[:3, 3].copy(), matrix_to_quat(T[:3, :3]))
-            self._q_arm, self._q7, self._next_anchor_q = q_a.copy(), None, None
+            self._q_arm, self._cold, self._next_anchor_q = q_a.copy(), True, None
         a = self.params.arm
         target = intent_target(self._anchor, p_vr, q_vr, a.M, a.scale, a.max_displacement_m)
         sol = self.arm.solve(pose_matrix(target.p_tool_base, quat_to_matrix(target.q_tool_base)),
-                             self._q_arm, self._q7)
-        if sol.q is None:
-            self._q7 = None  # after a failure the next frame searches the whole q7 range
-        else:
-            self._q_arm, self._q7 = sol.q, sol.q7
+                             self._q_arm, self._cold)
+        self._cold = sol.q is None  # after a failure the next frame searches afresh
+        if sol.q is not None:
+            self._q_arm = sol.q
         return sol, target
 
     def _hand_step(self, msg: pb.HandTracking) -> HandOutput:
@@ -150,7 +154,7 @@ class RetargetPipeline:
 
     # -- outputs -----------------------------------------------------------------------------------
     def _arm_msg(self, s: ArmSolution, target, t_ns: int, compute_ns: int) -> pb.ArmRetarget:
-        m = pb.ArmRetarget(names=franka.JOINT_NAMES, position=self._q_arm.tolist(), hold=s.hold,
+        m = pb.ArmRetarget(names=self._arm_names, position=self._q_arm.tolist(), hold=s.hold,
                            source_log_time_ns=t_ns, compute_ns=compute_ns, grid_search=s.grid_search)
         if target is not None:
             m.target_position.extend(target.p_tool_base.tolist())
@@ -167,7 +171,7 @@ class RetargetPipeline:
 
     def _hand_msg(self, h: HandOutput, t_ns: int, compute_ns: int) -> pb.HandRetarget:
         return pb.HandRetarget(
-            side=self._side, names=xhand.JOINT_NAMES, position=h.q.tolist(), raw_position=h.q_raw.tolist(),
+            side=self._side, names=self._ee_names, position=h.q.tolist(), raw_position=h.q_raw.tolist(),
             hold=h.hold, source_log_time_ns=t_ns, objective=h.objective, evaluations=h.evaluations,
             fingertip_error_mm=h.fingertip_error_mm, pinch_error_mm=h.pinch_error_mm,
             projected_pairs=h.projected_pairs, limit_hits=h.limit_hits, compute_ns=compute_ns,

@@ -20,9 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from levr_log import __version__
+from levr_log.embodiment import Robot
+from levr_log.embodiment.session import record, session_embodiment
 from levr_log.errors import UserError
 from levr_log.log import LogFile, SessionWriter, topics
-from levr_log.log.metadata import DERIVED_METADATA, file_sha256
+from levr_log.log.metadata import DERIVED_METADATA, EMBODIMENT_METADATA, file_sha256
 from levr_log.retarget.metrics import MetricsAccumulator, SessionMetrics
 from levr_log.retarget.params import RetargetParams
 from levr_log.retarget.pipeline import RetargetPipeline
@@ -41,6 +43,7 @@ class Job:
     source: Path
     params: RetargetParams
     output: Path
+    robot: Robot | None = None  # None: the session's own embodiment
 
 
 @dataclass
@@ -49,6 +52,7 @@ class RetargetResult:
     output: Path
     params_name: str
     params_hash: str
+    embodiment: str
     metrics: SessionMetrics
     wall_s: float
     cpu_s: float
@@ -73,22 +77,27 @@ def hand_frame_count(source: str | os.PathLike[str], params: RetargetParams) -> 
     return counts[topic]
 
 
-def output_path(source: Path, out_dir: Path | None, params: RetargetParams, tagged: bool) -> Path:
-    """`<stem>.retarget.mcap` next to the source (or in out_dir); `tagged` adds the params name."""
-    name = f"{source.stem}.retarget.{params.name}.mcap" if tagged else f"{source.stem}.retarget.mcap"
-    return (out_dir or source.parent) / name
+def output_path(source: Path, out_dir: Path | None, params: RetargetParams, tagged: bool,
+                embodiment: str | None = None) -> Path:
+    """`<stem>.retarget.mcap` next to the source (or in out_dir); `tagged` adds the params name, and
+    another embodiment than the session's adds its name — so one session holds several outputs."""
+    parts = [source.stem, "retarget"] + ([embodiment] if embodiment else []) + ([params.name] if tagged else [])
+    return (out_dir or source.parent) / (".".join(parts) + ".mcap")
 
 
-def plan(sessions: Sequence[str | os.PathLike[str]], param_sets: Sequence[RetargetParams],
-         out_dir: str | os.PathLike[str] | None = None) -> tuple[list[Job], int]:
+def plan(sessions: Sequence[str | os.PathLike[str]], param_sets: Sequence[RetargetParams] | None,
+         out_dir: str | os.PathLike[str] | None = None, robot: Robot | None = None) -> tuple[list[Job], int]:
     """Jobs for every (session, parameter set), checked up front; and the total frame count.
+
+    `robot`: the embodiment to retarget onto (default: each session's own); `param_sets=None`: the
+    parameters that embodiment names as its default.
 
     Checking everything before writing anything means a bad session in a batch fails the run
     before any output exists, not after an hour of work.
     """
     if not sessions:
         raise RetargetInputError("no session files were given")
-    names = [p.name for p in param_sets]
+    names = [p.name for p in param_sets or ()]
     if len(set(names)) != len(names):
         raise RetargetInputError(f"both parameter sets are named {names[0]!r}; give them different `name`s")
     out = Path(out_dir) if out_dir is not None else None
@@ -98,19 +107,28 @@ def plan(sessions: Sequence[str | os.PathLike[str]], param_sets: Sequence[Retarg
         out.mkdir(parents=True, exist_ok=True)
     jobs, total = [], 0
     for source in map(Path, sessions):
-        for params in param_sets:
+        own = session_embodiment(source)
+        other = robot is not None and robot.hash != own.hash
+        from levr_log.retarget.params import load_params
+
+        for params in param_sets or [load_params((robot or own).spec.params)]:
             total += hand_frame_count(source, params)
-            jobs.append(Job(source, params, output_path(source, out, params, tagged=len(param_sets) > 1)))
+            jobs.append(Job(source, params, output_path(source, out, params, tagged=len(param_sets or ()) > 1,
+                                                        embodiment=robot.name if other else None),
+                            robot if other else None))
     return jobs, total
 
 
 def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out_path: str | os.PathLike[str],
-                     progress: Callable[[int], None] | None = None) -> RetargetResult:
-    """Run the pipeline over one session and write the derived file. `progress(n)` gets frame counts."""
+                     progress: Callable[[int], None] | None = None, robot: Robot | None = None) -> RetargetResult:
+    """Run the pipeline over one session (onto `robot`, default: the session's own embodiment) and
+    write the derived file. `progress(n)` gets frame counts."""
     src, out = Path(source), Path(out_path)
     if out.resolve() == src.resolve():
         raise RetargetInputError(f"{out}: refusing to overwrite the source session with its retargeting output")
     hand_frame_count(src, params)
+    robot = robot if robot is not None else session_embodiment(src)
+    emb_meta, emb_files = record(robot)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     meta = {
         DERIVED_METADATA: {
@@ -122,14 +140,17 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
             "params_hash": params.hash,
             "params_version": str(params.version),
             "side": params.side,
-        }
+            "embodiment": robot.name,
+            "embodiment_hash": robot.hash,
+        },
+        EMBODIMENT_METADATA: emb_meta,
     }
-    pipeline = RetargetPipeline(params)
+    pipeline = RetargetPipeline(params, robot)
     acc = MetricsAccumulator()
     tmp = out.with_name(f".{out.name}.partial")
     try:
-        with LogFile(src) as f, SessionWriter(tmp, metadata=meta, live=False,
-                                              attachments={PARAMS_ATTACHMENT: params.to_yaml().encode()}) as w:
+        attachments = {PARAMS_ATTACHMENT: params.to_yaml().encode(), **emb_files}
+        with LogFile(src) as f, SessionWriter(tmp, metadata=meta, live=False, attachments=attachments) as w:
             wanted = [t for t in _INPUT_TOPICS if t in f.topics]
             pending = 0
             for m in f.messages(wanted):
@@ -153,7 +174,7 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return RetargetResult(src, out, params.name, params.hash, metrics,
+    return RetargetResult(src, out, params.name, params.hash, robot.name, metrics,
                           time.perf_counter() - wall0, time.process_time() - cpu0)
 
 
@@ -164,17 +185,27 @@ def retarget_many(jobs: Sequence[Job], workers: int = 1,
     if len(set(outs)) != len(outs):
         raise RetargetInputError("two jobs would write the same output file; give the sessions distinct names")
     if workers <= 1 or len(jobs) == 1:
-        return [retarget_session(j.source, j.params, j.output, progress) for j in jobs]
+        return [retarget_session(j.source, j.params, j.output, progress, j.robot) for j in jobs]
     results: dict[int, RetargetResult] = {}
     # spawn, not fork: the parent may run a progress-bar thread, and forked threads deadlock.
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(retarget_session, j.source, j.params, j.output): i for i, j in enumerate(jobs)}
+        futures = {pool.submit(_pooled, j.source, j.params, j.output,
+                               (j.robot.to_yaml(), j.robot.name) if j.robot is not None else None): i
+                   for i, j in enumerate(jobs)}
         for fut in as_completed(futures):
             r = fut.result()
             results[futures[fut]] = r
             if progress is not None:
                 progress(r.metrics.frames)
     return [results[i] for i in range(len(jobs))]
+
+
+def _pooled(source: Path, params: RetargetParams, output: Path, embodiment: tuple[str, str] | None) -> RetargetResult:
+    """A job in a worker process: the embodiment travels as its YAML (kinematic models do not pickle)."""
+    from levr_log.embodiment import parse_embodiment
+
+    robot = parse_embodiment(embodiment[0], label=embodiment[1]) if embodiment else None
+    return retarget_session(source, params, output, None, robot)
 
 
 def read_derived(path: str | os.PathLike[str]) -> tuple[dict[str, str], SessionMetrics]:

@@ -1,4 +1,5 @@
-"""Arm branch: GeoFIK + q7 search reaches poses, respects limits, tracks smoothly, holds on failure."""
+"""Arm IK plugin geofik (GeoFIK + q7 search) on franka_xhand: reaches poses, respects limits, tracks
+smoothly, holds on failure."""
 
 from __future__ import annotations
 
@@ -9,19 +10,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from levr_log.embodiment import load_embodiment
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.models import franka, paths, xhand
-from levr_log.retarget.arm import Q_MAX, Q_MIN, ArmIK, _Target
 from levr_log.retarget.frames import rotation_angle
+from levr_log.retarget.ik.geofik.geofik import GeofikIK, _Target
 from levr_log.retarget.params import ArmParams, RetargetParams
 from levr_log.retarget.pipeline import RetargetPipeline
 
 HOME = np.asarray(franka.Q_HOME_RAD)
+ROBOT = load_embodiment("franka_xhand")
+Q_MIN, Q_MAX = ROBOT.arm_limits.q_min, ROBOT.arm_limits.q_max
 
 
 @pytest.fixture(scope="module")
-def ik() -> ArmIK:
-    return ArmIK(ArmParams())
+def ik() -> GeofikIK:
+    return GeofikIK(ROBOT, ArmParams())
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +59,7 @@ def test_random_reachable_poses_are_reached_within_limits(ik, composite):
     for _ in range(300):
         q_true = Q_MIN + (Q_MAX - Q_MIN) * rng.random(7)
         T = ik.fk_tool(q_true)
-        s = ik.solve(T, HOME, None)  # cold start: grid, then refine
+        s = ik.solve(T, HOME, cold=True)  # cold start: grid, then refine
         assert s.hold == pb.HOLD_NONE, f"no solution for a pose reached by {q_true.round(4).tolist()}"
         assert np.all(s.q >= Q_MIN) and np.all(s.q <= Q_MAX)
         T_got = _fk_hand_base(composite, s.q)
@@ -74,7 +78,7 @@ def test_candidates_missing_the_pose_are_discarded(ik):
     raw = [np.linalg.norm(geofikpy.franka_fk(list(x), "E")[:3, 3] - T_E[:3, 3]) for x in sols[:n]
            if not np.isnan(x).any()]
     assert raw and min(raw) > 1e-3
-    s = ik.solve(T, HOME, None)
+    s = ik.solve(T, HOME, cold=True)
     assert s.hold == pb.HOLD_NONE and s.position_error_m < 1e-6
 
 
@@ -93,7 +97,7 @@ def test_reach_precheck_agrees_with_geofik_and_keeps_stdout_clean(ik, capfd):
     capfd.readouterr()
     far = np.eye(4)
     far[:3, 3] = (2.0, 0.0, 0.5)
-    assert ik.solve(far, HOME, None).hold == pb.HOLD_NO_IK_SOLUTION
+    assert ik.solve(far, HOME, cold=True).hold == pb.HOLD_NO_IK_SOLUTION
     assert "unable to assembly" not in capfd.readouterr().out
 
 

@@ -9,12 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from levr_log.capture.sim_quest import hand as H
+from levr_log.embodiment import load_embodiment
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.models import paths, xhand
-from levr_log.retarget import hand
-from levr_log.retarget.hand import HandBranch
+from levr_log.retarget.ee.hand import hand
+from levr_log.retarget.ee.hand.hand import HandBranch
 from levr_log.retarget.params import HandParams
-from levr_log.retarget.xhand_model import XHandModel
 
 POSES = {
     "open": H.OPEN,
@@ -25,8 +25,9 @@ POSES = {
 
 
 @pytest.fixture(scope="module")
-def model() -> XHandModel:
-    return XHandModel()
+def model():
+    """The embodiment the hand branch retargets onto (the XHand of franka_xhand)."""
+    return load_embodiment("franka_xhand")
 
 
 def _settle(branch: HandBranch, landmarks: np.ndarray, pinky_shifted: bool = False, frames: int = 15):
@@ -39,7 +40,7 @@ def _settle(branch: HandBranch, landmarks: np.ndarray, pinky_shifted: bool = Fal
 def _vectors(branch: HandBranch, landmarks: np.ndarray):
     p = branch.p
     P = hand.preprocess(landmarks, side="right", scale=p.scale, wrist_frame=p.wrist_frame, pinky=None)
-    v_human = hand.human_vectors(P)
+    v_human = hand.human_vectors(P, branch.human_origin, branch.human_task)
     v_robot = branch.solver.objective.robot_vectors(branch._q_filt)
     return v_human, v_robot
 
@@ -98,18 +99,20 @@ def test_outputs_are_mapped_by_joint_name(model):
     b = HandBranch(HandParams(filter_alpha=1.0), "right", model)
     out = b.step(H.landmarks(H.pinch_pose("middle")), False)
     solver_q = b.solver.q_prev  # pinocchio (alphabetical) order
-    assert model.joint_names != xhand.JOINT_NAMES
+    assert b.model.joint_names != xhand.JOINT_NAMES
+    assert model.ee_joints == xhand.JOINT_NAMES
     for i, name in enumerate(xhand.JOINT_NAMES):
-        assert out.q[i] == solver_q[model.joint_names.index(name)]
+        assert out.q[i] == solver_q[b.model.joint_names.index(name)]
 
 
 def test_joint_limits_come_from_the_authored_urdf(model):
     urdf = pin.buildModelFromUrdf(str(paths.model_path("xhand_right.urdf")))
+    kin = HandBranch(HandParams(), "right", model).model
     for name in xhand.JOINT_NAMES:
         j = urdf.joints[urdf.getJointId(name)]
-        k = model.joint_names.index(name)
-        assert model.lower[k] == urdf.lowerPositionLimit[j.idx_q]
-        assert model.upper[k] == urdf.upperPositionLimit[j.idx_q]
+        k = kin.joint_names.index(name)
+        assert kin.lower[k] == urdf.lowerPositionLimit[j.idx_q]
+        assert kin.upper[k] == urdf.upperPositionLimit[j.idx_q]
 
 
 def test_one_ema_filter_with_alpha(model):
@@ -213,7 +216,7 @@ def test_an_optimizer_failure_holds_the_last_targets(model, monkeypatch):
     good = b.step(H.landmarks(H.OPEN), False)
     nan = float("nan")
     monkeypatch.setattr(b.solver.objective, "gauss_newton",
-                        lambda q: (nan, np.full(model.nq, nan), np.full((model.nq, model.nq), nan)))
+                        lambda q: (nan, np.full(b.model.nq, nan), np.full((b.model.nq, b.model.nq), nan)))
     out = b.step(H.landmarks(H.fist_pose()), False)
     assert out.hold == pb.HOLD_OPTIMIZER_FAILED
     assert np.array_equal(out.q, good.q) and np.array_equal(out.q_raw, good.q_raw)

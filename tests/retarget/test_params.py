@@ -40,11 +40,13 @@ def test_reference_values_from_the_spec():
     p = load_params()
     assert p.arm.M.tolist() == [[0, 0, 1], [-1, 0, 0], [0, 1, 0]]
     assert p.arm.max_displacement_m == 0.75
-    assert p.arm.home_rad == (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, -0.9)
+    from levr_log.embodiment import load_embodiment
+
+    assert load_embodiment("franka_xhand").home_arm.tolist() == [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, -0.9]
     assert (p.arm.weights.manipulability, p.arm.weights.neutral, p.arm.weights.continuity) == (1, 2, 2)
     h = p.hand
     assert (h.project_dist_m, h.escape_dist_m, h.eta1_m, h.eta2_m) == (0.03, 0.03, 1e-4, 0.03)
-    assert (h.weight_free, h.weight_thumb_pinch, h.weight_finger_pinch, h.weight_wrist) == (1, 200, 400, 15)
+    assert (h.weight_free, h.weight_thumb_pinch, h.weight_finger_pinch, h.weight_wrist) == (1, 200, 400, None)
     assert (h.huber_delta_m, h.regularization, h.filter_alpha) == (0.03, 4e-3, 0.6)
 
 
@@ -57,7 +59,7 @@ def test_hash_ignores_layout_comments_and_spelled_out_defaults():
         side: right
         hand:
           filter_alpha: 5.0e-1
-          weight_wrist: 15
+          weight_wrist: null
     """))
     assert compact.hash == verbose.hash
     assert parse_params("version: 1\nname: x\nhand: {filter_alpha: 0.51}\n").hash != compact.hash
@@ -89,8 +91,9 @@ def test_resolved_yaml_round_trips_to_the_same_hash(alpha, weight, scale, side):
         ("version: 1\nname: x\nhand: {filter_alpha: 1.5}\n", "'hand.filter_alpha' must be less than or equal to 1"),
         ("version: 1\nname: x\nhand: {weight_wrist: -1}\n", "'hand.weight_wrist' must be greater than or equal to 0"),
         ("version: 1\nname: x\narm: {grid_points: 8.5}\n", "'arm.grid_points' must be a valid integer"),
-        ("version: 1\nname: x\narm: {home_rad: [0, 0, 0]}\n", "'arm.home_rad' must have at least 7 items"),
-        ("version: 1\nname: x\narm: {home_rad: [0, 0, 0, 0, 0, 0, 0]}\n", "arm.home_rad: joint 4 = 0.0 is outside"),
+        ("version: 1\nname: x\narm: {home_rad: [0, 0, 0]}\n", "key 'arm.home_rad' belongs to the embodiment"),
+        ("version: 1\nname: x\narm: {mount: {xyz_m: [0, 0, 0]}}\n", "key 'arm.mount' belongs to the embodiment (`end_effector.mount`"),
+        ("version: 1\nname: x\narm: {numeric: {dampign: 0.1}}\n", "unknown key 'arm.numeric.dampign' (did you mean 'damping'?)"),
         ("version: 1\nname: x\nside: up\n", "'side' must be 'right' or 'left'"),
         ("version: 1\nname: x\nhand: {wrist_frame: mano}\n", "'hand.wrist_frame' must be 'svd' or 'local'"),
         ("version: 1\nname: x\narm: {vr_to_base: [[1, 0, 0], [0, 1, 0], [0, 0, 2]]}\n", "arm.vr_to_base: must be an orthogonal"),

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from levr_log.embodiment import load_embodiment
 from levr_log.models import franka
 from levr_log.viz.data import load_session
 from levr_log.viz.metrics import latencies, limit_proximity, missed_ticks, session_metrics
@@ -70,7 +71,7 @@ def test_latency_skips_missing_stamps() -> None:
 def test_limit_proximity_flags_a_joint_at_its_limit() -> None:
     q = np.tile(franka.Q_HOME_RAD, (100, 1))
     q[:10, 3] = franka.Q_MAX_RAD[3] - 0.01  # joint 4 pressed against its upper limit for 10 %
-    lp = limit_proximity(franka.JOINT_NAMES, q)
+    lp = limit_proximity(franka.JOINT_NAMES, q, load_embodiment("franka_xhand"))
     span = franka.Q_MAX_RAD[3] - franka.Q_MIN_RAD[3]
     assert lp.min_margin_frac[3] == pytest.approx(0.01 / span)
     assert lp.near_frac[3] == pytest.approx(0.10)

@@ -30,13 +30,11 @@ from dataclasses import dataclass
 import nlopt
 import numpy as np
 
+from levr_log.retarget.ee.hand.kinematics import HandKinematics
 from levr_log.retarget.params import HandParams
-from levr_log.retarget.xhand_model import XHandModel
-
-N_FINGERS = 5
 
 
-def vector_pairs(n_fingers: int = N_FINGERS) -> tuple[np.ndarray, np.ndarray]:
+def vector_pairs(n_fingers: int) -> tuple[np.ndarray, np.ndarray]:
     """(origin, task) keypoint indices into [wrist, tip_1..tip_n] of DexPilot's vectors, in
     dex-retargeting's order: finger pairs (i < j: v = tip_i − tip_j), then v = tip_i − wrist."""
     origin, task = [], []
@@ -50,46 +48,83 @@ def vector_pairs(n_fingers: int = N_FINGERS) -> tuple[np.ndarray, np.ndarray]:
     return np.array(origin), np.array(task)
 
 
-ORIGIN, TASK = vector_pairs()
-N_VECTORS = len(ORIGIN)  # 15
-N_PAIRS = N_FINGERS * (N_FINGERS - 1) // 2  # 10 fingertip pairs
-N_THUMB = N_FINGERS - 1  # the first 4 pairs are thumb–finger
-# Finger–finger pair k (after the thumb pairs) is projected when both of its thumb pairs are.
-_S2_A = np.array([j for i in range(N_FINGERS - 2) for j in range(i + 1, N_FINGERS - 1)])
-_S2_B = np.array([i for i in range(N_FINGERS - 2) for _ in range(i + 1, N_FINGERS - 1)])
-# V = C K: keypoints K = [wrist, tips] (6×3) → vectors (15×3)
-_C = np.zeros((N_VECTORS, N_FINGERS + 1))
-_C[np.arange(N_VECTORS), TASK] += 1.0
-_C[np.arange(N_VECTORS), ORIGIN] -= 1.0
-_C_WRIST = _C[:, :1]
-_C_TIPS = np.ascontiguousarray(_C[:, 1:])
+@dataclass(frozen=True)
+class VectorSet:
+    """Which keypoints form each vector. Keypoint 0 is the wrist (F's origin, a constant) when
+    `wrist` is set; the others are robot links. DexPilot's first `n_pairs` vectors are the
+    fingertip pairs (thumb pairs first), whose references adapt to pinches; fixed vectors have none."""
+
+    origin: np.ndarray
+    task: np.ndarray
+    n_pairs: int
+    n_thumb: int
+    wrist: bool
+
+    @classmethod
+    def dexpilot(cls, n_fingers: int) -> VectorSet:
+        origin, task = vector_pairs(n_fingers)
+        return cls(origin, task, n_fingers * (n_fingers - 1) // 2, n_fingers - 1, True)
+
+    @classmethod
+    def fixed(cls, origin: np.ndarray, task: np.ndarray, wrist: bool) -> VectorSet:
+        return cls(np.asarray(origin), np.asarray(task), 0, 0, wrist)
+
+    @property
+    def n_vectors(self) -> int:
+        return len(self.origin)
+
+    @property
+    def n_keypoints(self) -> int:
+        return int(max(self.origin.max(), self.task.max())) + 1
+
+    @property
+    def C(self) -> np.ndarray:
+        """V = C K: keypoints K [n_keypoints, 3] → vectors [n_vectors, 3]."""
+        C = np.zeros((self.n_vectors, self.n_keypoints))
+        C[np.arange(self.n_vectors), self.task] += 1.0
+        C[np.arange(self.n_vectors), self.origin] -= 1.0
+        return C
+
+    @property
+    def finger_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Finger–finger pair k (after the thumb pairs) is projected when both of its thumb pairs are."""
+        n = self.n_thumb + 1
+        a = np.array([j for i in range(n - 2) for j in range(i + 1, n - 1)], dtype=int)
+        b = np.array([i for i in range(n - 2) for _ in range(i + 1, n - 1)], dtype=int)
+        return a, b
 
 
 class AdaptiveReferences:
-    """DexPilot's per-frame reference vectors and weights, with the pinch hysteresis state."""
+    """DexPilot's per-frame reference vectors and weights, with the pinch hysteresis state.
+    (For fixed vectors: the human vectors themselves, weight 1.)"""
 
-    def __init__(self, p: HandParams) -> None:
-        self.p = p
-        self.projected = np.zeros(N_PAIRS, dtype=bool)
-        self._eta = np.array([p.eta1_m] * N_THUMB + [p.eta2_m] * (N_PAIRS - N_THUMB))
-        self._w_pinch = np.array([p.weight_thumb_pinch] * N_THUMB + [p.weight_finger_pinch] * (N_PAIRS - N_THUMB))
-        self._w_wrist = np.full(N_VECTORS - N_PAIRS, p.weight_wrist)
+    def __init__(self, p: HandParams, vs: VectorSet) -> None:
+        self.p, self.vs = p, vs
+        n_pairs, n_thumb = vs.n_pairs, vs.n_thumb
+        self.projected = np.zeros(n_pairs, dtype=bool)
+        self._eta = np.array([p.eta1_m] * n_thumb + [p.eta2_m] * (n_pairs - n_thumb))
+        self._w_pinch = np.array([p.weight_thumb_pinch] * n_thumb + [p.weight_finger_pinch] * (n_pairs - n_thumb))
+        self._w_wrist = np.full(vs.n_vectors - n_pairs, (vs.n_vectors if p.weight_wrist is None else p.weight_wrist) if vs.n_pairs else p.weight_free)
+        self._s2_a, self._s2_b = vs.finger_pairs
 
     def reset(self) -> None:
         self.projected[:] = False
 
     def update(self, v_human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(reference vectors 15×3, weights 15) for this frame's human vectors (15×3, metres)."""
-        d = np.sqrt((v_human[:N_PAIRS] ** 2).sum(axis=1))
+        """(reference vectors, weights) for this frame's human vectors (metres)."""
+        n_pairs, n_thumb = self.vs.n_pairs, self.vs.n_thumb
+        if not n_pairs:
+            return v_human.copy(), self._w_wrist
+        d = np.sqrt((v_human[:n_pairs] ** 2).sum(axis=1))
         proj = self.projected
-        thumb = proj[:N_THUMB]
-        thumb[d[:N_THUMB] < self.p.project_dist_m] = True
-        thumb[d[:N_THUMB] > self.p.escape_dist_m] = False
-        proj[N_THUMB:] = thumb[_S2_A] & thumb[_S2_B] & (d[N_THUMB:] <= self.p.finger_pair_dist_m)
+        thumb = proj[:n_thumb]
+        thumb[d[:n_thumb] < self.p.project_dist_m] = True
+        thumb[d[:n_thumb] > self.p.escape_dist_m] = False
+        proj[n_thumb:] = thumb[self._s2_a] & thumb[self._s2_b] & (d[n_thumb:] <= self.p.finger_pair_dist_m)
         weights = np.concatenate([np.where(proj, self._w_pinch, self.p.weight_free), self._w_wrist])
         ref = v_human.copy()
-        scaled = v_human[:N_PAIRS] / (d[:, None] + 1e-6) * self._eta[:, None]
-        ref[:N_PAIRS] = np.where(proj[:, None], scaled, v_human[:N_PAIRS])
+        scaled = v_human[:n_pairs] / (d[:, None] + 1e-6) * self._eta[:, None]
+        ref[:n_pairs] = np.where(proj[:, None], scaled, v_human[:n_pairs])
         return ref, weights
 
 
@@ -100,19 +135,24 @@ class DexPilotObjective:
     evaluates at q (the solver's hot loop). `evaluate` does both in one call.
     """
 
-    def __init__(self, model: XHandModel, huber_delta_m: float, regularization: float) -> None:
+    def __init__(self, model: HandKinematics, vs: VectorSet, huber_delta_m: float, regularization: float) -> None:
         self.model = model
+        self.vs = vs
         self.delta = huber_delta_m
         self.lam = regularization
-        self._ref = np.zeros((N_VECTORS, 3))
-        self._w = np.zeros(N_VECTORS)
+        C = vs.C
+        self._n = vs.n_vectors
+        self._C_tips = np.ascontiguousarray(C[:, 1:] if vs.wrist else C)
+        self._ref = np.zeros((self._n, 3))
+        self._w = np.zeros(self._n)
         self._q_prev = np.zeros(model.nq)
         self._2lam_eye = 2.0 * regularization * np.eye(model.nq)
-        self._v_wrist = _C_WRIST * model.p_base  # V = C [p_base; P]: the constant wrist column
+        # V = C [p_base; P]: the wrist is a constant column, moved to the reference side
+        self._v_wrist = C[:, :1] * model.p_base if vs.wrist else np.zeros((self._n, 3))
 
     def set_frame(self, ref: np.ndarray, weights: np.ndarray, q_prev: np.ndarray) -> None:
         self._ref = ref - self._v_wrist  # the constant wrist column moves to the reference side
-        self._w = weights * (1.0 / N_VECTORS)
+        self._w = weights * (1.0 / self._n)
         self._q_prev = q_prev
 
     def evaluate(self, q: np.ndarray, ref: np.ndarray, weights: np.ndarray, q_prev: np.ndarray,
@@ -121,9 +161,9 @@ class DexPilotObjective:
         return self(q, grad)
 
     def _residuals(self, q: np.ndarray):
-        """(Jacobians 5×3×nq, vector errors E 15×3, their norms, q − q_prev, objective value) at q."""
+        """(Jacobians k×3×nq, vector errors E n×3, their norms, q − q_prev, objective value) at q."""
         P, J = self.model.tips_and_jacobians(q)
-        E = _C_TIPS @ P - self._ref
+        E = self._C_tips @ P - self._ref
         n = np.sqrt(np.einsum("ij,ij->i", E, E))
         d = self.delta
         # SmoothL1: n²/2δ below δ, n − δ/2 above; its derivative over n is 1/max(n, δ).
@@ -134,19 +174,19 @@ class DexPilotObjective:
     def __call__(self, q: np.ndarray, grad: np.ndarray | None = None) -> float:
         J, E, n, dq, value = self._residuals(q)
         if grad is not None and grad.size:
-            G_P = _C_TIPS.T @ ((self._w / np.maximum(n, self.delta))[:, None] * E)
+            G_P = self._C_tips.T @ ((self._w / np.maximum(n, self.delta))[:, None] * E)
             grad[:] = G_P.ravel() @ J.reshape(-1, J.shape[-1]) + (2.0 * self.lam) * dq
         return value
 
     def robot_vectors(self, q: np.ndarray) -> np.ndarray:
-        """The 15 DexPilot vectors of the robot hand at q (solver joint order), base frame."""
-        return _C_TIPS @ self.model.tips(q) + self._v_wrist
+        """The robot hand's vectors at q (solver joint order), in F."""
+        return self._C_tips @ self.model.tips(q) + self._v_wrist
 
     def vector_cost(self, V: np.ndarray, ref: np.ndarray, weights: np.ndarray) -> float:
         """The vector term alone (what dex-retargeting's objective returns)."""
         n = np.sqrt(((V - ref) ** 2).sum(axis=1))
         h = np.where(n < self.delta, 0.5 * n * n / self.delta, n - 0.5 * self.delta)
-        return float(weights @ h) / N_VECTORS
+        return float(weights @ h) / self._n
 
     def gauss_newton(self, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """(value, gradient, Gauss–Newton Hessian) at q. The Huber terms enter as iteratively
@@ -154,7 +194,7 @@ class DexPilotObjective:
         J, E, n, dq, value = self._residuals(q)
         c = self._w / np.maximum(n, self.delta)
         nq = J.shape[-1]
-        JV = (_C_TIPS @ J.reshape(len(J), -1)).reshape(-1, nq)  # vector Jacobians, (15·3) × nq
+        JV = (self._C_tips @ J.reshape(len(J), -1)).reshape(-1, nq)  # vector Jacobians, (n·3) × nq
         c3 = np.repeat(c, 3)
         grad = (c3 * E.ravel()) @ JV + (2.0 * self.lam) * dq
         A = np.sqrt(c3)[:, None] * JV
@@ -164,7 +204,7 @@ class DexPilotObjective:
 
 @dataclass(frozen=True)
 class DexPilotResult:
-    q: np.ndarray  # solver joint order (XHandModel.joint_names)
+    q: np.ndarray  # solver joint order (HandKinematics.joint_names)
     objective: float
     evaluations: int
     ok: bool
@@ -186,10 +226,11 @@ class DexPilotSolver:
 
     GN_STEPS = 2
 
-    def __init__(self, model: XHandModel, p: HandParams) -> None:
+    def __init__(self, model: HandKinematics, p: HandParams, vs: VectorSet) -> None:
         self.model = model
-        self.objective = DexPilotObjective(model, p.huber_delta_m, p.regularization)
-        self.references = AdaptiveReferences(p)
+        self.vs = vs
+        self.objective = DexPilotObjective(model, vs, p.huber_delta_m, p.regularization)
+        self.references = AdaptiveReferences(p, vs)
         self._opt = nlopt.opt(nlopt.LD_SLSQP, model.nq)
         self._opt.set_ftol_abs(p.ftol_abs)
         self._opt.set_maxeval(p.max_evaluations)

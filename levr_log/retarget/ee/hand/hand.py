@@ -1,4 +1,4 @@
-"""Hand branch, human side: Quest landmarks → the DexPilot reference vectors.
+"""Hand branch: Quest landmarks → the reference vectors of the embodiment's hand → joint targets.
 
 Steps (spec/retargeting.md, hand branch):
 1. wrist-local Unity landmarks (left-handed) → right-handed by mirroring x; scale;
@@ -6,9 +6,11 @@ Steps (spec/retargeting.md, hand branch):
    the XHand `base_link` axes): either the reference's estimate from points 0/5/9 (SVD plane of
    wrist, index MCP, middle MCP, then OPERATOR2MANO) or the app's own wrist-local axes;
 3. little-finger compensation when the app sent the shifted pinky (points one joint short);
-4. the 15 DexPilot vectors: 10 fingertip pairs, then wrist → each fingertip.
+4. the vectors the embodiment's hand matches (levr_log/embodiment: `retargeting`): DexPilot's
+   fingertip pairs and wrist → fingertip vectors for the fingers it has (thumb first), or a
+   dex-retargeting `vector` / `position` set; scaled by the hand's size relative to a human's.
 
-A left hand is retargeted onto the right XHand model by mirroring it (y → −y in its MANO frame):
+A left hand is retargeted onto the right-hand model by mirroring it (y → −y in its MANO frame):
 the mirror image of a left hand is a right hand, and the joint angles of mirror-symmetric hands
 are equal. Hardware conventions (e.g. the sign of the index abduction on a real hand) belong to
 the hand backend, not here.
@@ -21,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from levr_log.embodiment import Robot
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import xhand
-from levr_log.retarget.dexpilot import N_THUMB, ORIGIN, TASK, DexPilotSolver
+from levr_log.retarget.ee.hand.dexpilot import DexPilotSolver, VectorSet
+from levr_log.retarget.ee.hand.kinematics import HandKinematics
 from levr_log.retarget.params import HandParams
-from levr_log.retarget.xhand_model import XHandModel
 
 # MediaPipe indices of the wrist and the fingertips (thumb, index, middle, ring, little).
 WRIST = 0
@@ -42,9 +44,6 @@ _MIRROR_X = np.array([-1.0, 1.0, 1.0])
 _MIRROR_Y = np.array([1.0, -1.0, 1.0])
 
 
-_KEYPOINTS = np.array((WRIST, *TIPS))
-HUMAN_ORIGIN = _KEYPOINTS[ORIGIN]  # MediaPipe index of each vector's origin
-HUMAN_TASK = _KEYPOINTS[TASK]
 
 
 def unity_to_right_handed(p_unity: np.ndarray) -> np.ndarray:
@@ -114,9 +113,9 @@ def compensate_pinky(p: np.ndarray, extension_range_m: tuple[float, float],
     return out
 
 
-def human_vectors(p_mano: np.ndarray) -> np.ndarray:
-    """The 15 DexPilot reference vectors (15×3) of a hand in its MANO frame."""
-    return p_mano[HUMAN_TASK] - p_mano[HUMAN_ORIGIN]
+def human_vectors(p_mano: np.ndarray, origin: np.ndarray, task: np.ndarray) -> np.ndarray:
+    """The reference vectors of a hand in its MANO frame: task − origin points (MediaPipe indices)."""
+    return p_mano[task] - p_mano[origin]
 
 
 def preprocess(landmarks_unity: np.ndarray, *, side: str, scale: float, wrist_frame: str,
@@ -134,29 +133,45 @@ def preprocess(landmarks_unity: np.ndarray, *, side: str, scale: float, wrist_fr
 
 @dataclass(frozen=True)
 class HandOutput:
-    """One hand-branch result; joint vectors in levr order (`levr_log.models.xhand.JOINT_NAMES`)."""
+    """One end-effector result; joint vectors in the embodiment's order (`Robot.ee_joints`)."""
 
-    q: np.ndarray  # filtered targets, rad
-    q_raw: np.ndarray  # optimiser solution, rad
+    q: np.ndarray  # filtered targets, rad (m for prismatic joints)
+    q_raw: np.ndarray  # optimiser (or mapping) solution
     hold: int
     objective: float = 0.0
     evaluations: int = 0
-    fingertip_error_mm: float = 0.0  # mean over the 15 vectors, commanded hand vs (scaled) human
-    pinch_error_mm: tuple[float, ...] = (0.0,) * 4  # thumb–index..little: robot − intended distance
+    fingertip_error_mm: float = 0.0  # mean over the vectors, commanded hand vs (scaled) human
+    pinch_error_mm: tuple[float, ...] = ()  # thumb–each finger: robot − intended distance
     projected_pairs: int = 0
     limit_hits: int = 0
 
 
 class HandBranch:
-    """Landmarks → filtered XHand joint targets, with per-frame quality numbers. Stateful."""
+    """Landmarks → filtered joint targets of the embodiment's hand, with per-frame quality
+    numbers. Stateful."""
 
-    def __init__(self, p: HandParams, side: str, model: XHandModel | None = None) -> None:
+    def __init__(self, p: HandParams, side: str, robot: Robot) -> None:
         self.p = p
         self.side = side
-        self.model = model or XHandModel()
-        self.solver = DexPilotSolver(self.model, p)
+        t = robot.hand.targets
+        if t.kind == "dexpilot":
+            links, vs = t.tips, VectorSet.dexpilot(len(t.tips))
+            human = np.array((WRIST, *t.human_tips))
+            self.human_origin, self.human_task = human[vs.origin], human[vs.task]
+        elif t.kind == "vector":
+            links = tuple(dict.fromkeys(t.origin_links + t.task_links))
+            vs = VectorSet.fixed([links.index(n) for n in t.origin_links], [links.index(n) for n in t.task_links], False)
+            self.human_origin, self.human_task = np.array(t.human_origin), np.array(t.human_task)
+        else:  # position: wrist (F's origin) → each link
+            links = t.tips
+            vs = VectorSet.fixed(np.zeros(len(links), int), np.arange(1, len(links) + 1), True)
+            self.human_origin, self.human_task = np.zeros(len(links), int), np.array(t.human_tips)
+        self.model = HandKinematics(robot, links)
+        self.solver = DexPilotSolver(self.model, p, vs)
+        self._n_thumb = vs.n_thumb
+        self._scale = p.scale * robot.hand.hand_scale
         self._pinky = (tuple(p.pinky_extension_range_m), tuple(p.pinky_gamma_range))
-        self._home = np.asarray(xhand.Q_HOME_RAD, dtype=float)
+        self._home = np.asarray(robot.home_ee, dtype=float)
         self.reset()
 
     def reset(self) -> None:
@@ -169,9 +184,9 @@ class HandBranch:
         return self._pinky if mode == "on" or (mode == "auto" and pinky_shifted) else None
 
     def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool) -> HandOutput:
-        P = preprocess(landmarks_unity, side=self.side, scale=self.p.scale, wrist_frame=self.p.wrist_frame,
+        P = preprocess(landmarks_unity, side=self.side, scale=self._scale, wrist_frame=self.p.wrist_frame,
                        pinky=self._pinky_for(pinky_shifted))
-        v_human = human_vectors(P)
+        v_human = human_vectors(P, self.human_origin, self.human_task)
         res = self.solver.solve(v_human)
         if not res.ok:
             return self.hold(pb.HOLD_OPTIMIZER_FAILED)
@@ -182,17 +197,18 @@ class HandBranch:
         V = self.solver.objective.robot_vectors(q_filt)
         err = np.sqrt(((V - v_human) ** 2).sum(axis=1))
         proj = self.solver.references.projected
-        d_robot = np.sqrt((V[:N_THUMB] ** 2).sum(axis=1))
-        d_target = np.where(proj[:N_THUMB], self.p.eta1_m, np.sqrt((v_human[:N_THUMB] ** 2).sum(axis=1)))
+        nt = self._n_thumb
+        d_robot = np.sqrt((V[:nt] ** 2).sum(axis=1))
+        d_target = np.where(proj[:nt], self.p.eta1_m, np.sqrt((v_human[:nt] ** 2).sum(axis=1)))
         m = self.p.limit_margin_rad
         hits = int(((q_filt - self.model.lower < m) | (self.model.upper - q_filt < m)).sum())
-        to_levr = self.model.to_levr
-        return HandOutput(q_filt[to_levr], res.q[to_levr], pb.HOLD_NONE, res.objective, res.evaluations,
+        to_ee = self.model.to_ee
+        return HandOutput(q_filt[to_ee], res.q[to_ee], pb.HOLD_NONE, res.objective, res.evaluations,
                           float(err.mean()) * 1e3, tuple((d_robot - d_target) * 1e3), int(proj.sum()), hits)
 
     def hold(self, reason: int) -> HandOutput:
-        """Repeat the last targets (the XHand home pose before the first frame) — never zeros."""
-        to_levr = self.model.to_levr
-        q = self._home.copy() if self._q_filt is None else self._q_filt[to_levr]
-        q_raw = q if self._q_raw is None else self._q_raw[to_levr]
+        """Repeat the last targets (the hand's home pose before the first frame) — never zeros."""
+        to_ee = self.model.to_ee
+        q = self._home.copy() if self._q_filt is None else self._q_filt[to_ee]
+        q_raw = q if self._q_raw is None else self._q_raw[to_ee]
         return HandOutput(q, q_raw, reason)

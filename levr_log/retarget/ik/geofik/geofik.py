@@ -1,4 +1,7 @@
-"""Arm branch: GeoFIK analytical IK with a search over the redundant joint q7.
+"""Arm IK plugin `geofik`: GeoFIK analytical IK with a search over the redundant joint q7.
+
+For arms with Franka FER / FR3 / Panda kinematics (checked against GeoFIK's own FK when the
+embodiment is loaded); joint limits, the tool frame and the neutral pose come from the embodiment.
 
 For a fixed q7, `geofikpy.franka_ik_q7` gives up to 8 closed-form solutions (joints outside the
 limits come back NaN). The redundancy is resolved by maximising, over q7 and the solutions,
@@ -12,8 +15,9 @@ a coarse grid plus a local refinement on the first frame, after a failure and af
 About 0.2 % of GeoFIK's "valid" solutions miss the pose by millimetres, so every candidate is
 checked with `franka_fk` before it may be chosen.
 
-GeoFIK's end-effector "E" is the Franka Hand TCP; the tool we control is the XHand base, so poses
-are converted explicitly: T_O,E = T_O,tool · T_tool,E with T_tool,E = T_flange,toolⁱⁿᵛ · T_flange,E.
+GeoFIK's end-effector "E" is the Franka Hand TCP; the tool we control is the end effector's
+operator frame, so poses are converted explicitly: T_O,E = T_O,tool · T_tool,E with
+T_tool,E = T_flange,toolⁱⁿᵛ · T_flange,E.
 """
 
 from __future__ import annotations
@@ -25,14 +29,12 @@ import geofikpy
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from levr_log.embodiment import EmbodimentError, Robot
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka
-from levr_log.models.mount import Mount
+from levr_log.models.description import transform
+from levr_log.retarget.ik.base import ArmSolution
 from levr_log.retarget.params import ArmParams
 
-Q_MIN = np.asarray(franka.Q_MIN_RAD)
-Q_MAX = np.asarray(franka.Q_MAX_RAD)
-_LO, _HI = Q_MIN.tolist(), Q_MAX.tolist()
 _INVALID = -1e9  # score of a q7 with no usable solution (the 1-D search needs a finite value)
 # Modified-DH facts (spec/robot-models.md): shoulder point O2, link lengths of the elbow triangle,
 # the offset a7 between the joint-6/7 axes and the flange distance d8 along z7.
@@ -42,23 +44,9 @@ _B_FORE = math.hypot(0.384, 0.0825)
 _REACH_MIN, _REACH_MAX = abs(_A_UPPER - _B_FORE), _A_UPPER + _B_FORE
 _A7 = 0.088
 _D_FLANGE = 0.107
-
-
-@dataclass(frozen=True)
-class ArmSolution:
-    """One IK result. `q` is None when the step must hold (then `hold` says why)."""
-
-    q: np.ndarray | None
-    hold: int
-    q7: float = math.nan
-    branch: int = -1
-    manipulability: float = 0.0
-    objective: float = 0.0
-    position_error_m: float = 0.0
-    orientation_error_rad: float = 0.0
-    limit_hits: int = 0
-    grid_search: bool = False
-    evaluations: int = 0
+# GeoFIK's end-effector frame E (the Franka Hand TCP) in the flange frame: Rz(−π/4), 0.1034 m along z.
+_T_FLANGE_E = transform((0.0, 0.0, 0.1034), (0.0, 0.0, -math.pi / 4))
+_FK_CHECK_M = 1e-6
 
 
 @dataclass
@@ -76,23 +64,32 @@ class _Best:
     evaluations: int = 0
 
 
-class ArmIK:
-    """Stateless solver; the caller (the pipeline) keeps q_prev and decides cold vs tracking."""
+class GeofikIK:
+    """The solver; the caller (the pipeline) keeps q_prev and says when a solve is cold, this keeps
+    the previous q7 for the warm, near-previous search."""
 
-    def __init__(self, p: ArmParams) -> None:
-        self.p = p
-        self.T_flange_tool = Mount(tuple(p.mount.xyz_m), tuple(p.mount.rpy_rad)).T_flange_hand_base()
-        self.T_tool_E = np.linalg.inv(self.T_flange_tool) @ franka.T_flange_E()
+    def __init__(self, robot: Robot, p: ArmParams) -> None:
+        if robot.arm_dof != 7:
+            raise EmbodimentError(f"{robot.source}: the geofik IK plugin needs a 7-joint Franka arm, not "
+                                  f"{robot.arm_dof} joints; use `ik: {{type: numeric}}`")
+        _check_franka_kinematics(robot)
+        self.robot, self.p = robot, p
+        self.Q_MIN, self.Q_MAX = np.asarray(robot.arm_limits.q_min), np.asarray(robot.arm_limits.q_max)
+        self._lo, self._hi = self.Q_MIN.tolist(), self.Q_MAX.tolist()
+        self.T_flange_tool = robot.T_flange_tool
+        self.T_tool_E = np.linalg.inv(self.T_flange_tool) @ _T_FLANGE_E
         self._T_E_tool = np.linalg.inv(self.T_tool_E)
-        self._T_E_flange = np.linalg.inv(franka.T_flange_E())
-        ranges = Q_MAX - Q_MIN
-        self._q_neutral_l = [float(v) for v in p.neutral_rad]
-        self._wn_l = (np.asarray(p.neutral_joint_weights) / ranges).tolist()
-        self._wc_l = (np.asarray(p.continuity_joint_weights) / ranges).tolist()
+        self._T_E_flange = np.linalg.inv(_T_FLANGE_E)
+        ranges = self.Q_MAX - self.Q_MIN
+        self._q_neutral_l = [float(v) for v in robot.neutral_arm]
+        self._wn_l = (p.joint_weights("neutral", 7) / ranges).tolist()
+        self._wc_l = (p.joint_weights("continuity", 7) / ranges).tolist()
         self._w = (p.weights.manipulability, p.weights.neutral, p.weights.continuity)
         self._fk_tol_m = p.fk_tol_mm * 1e-3
         self._fk_tol_rad = math.radians(p.fk_tol_deg)
-        self._q7_lo, self._q7_hi = float(Q_MIN[6]), float(Q_MAX[6])
+        self._q7_lo, self._q7_hi = float(self.Q_MIN[6]), float(self.Q_MAX[6])
+        self._q7: float | None = None  # the previous solution's q7: the warm search starts there
+        self._numeric = None  # the continuous fallback across GeoFIK's singular seams (max_joint_step_rad)
 
     # -- kinematics --------------------------------------------------------------------------------
     def fk_tool(self, q_arm: np.ndarray) -> np.ndarray:
@@ -118,7 +115,7 @@ class ArmIK:
         for k in range(n):
             q = sols[k]
             # NaN (GeoFIK's out-of-limit marker) fails these comparisons too
-            if not all(lo <= v <= hi for v, lo, hi in zip(q, _LO, _HI, strict=True)):
+            if not all(lo <= v <= hi for v, lo, hi in zip(q, self._lo, self._hi, strict=True)):
                 continue
             err = self._fk_error(q, t)
             if err is None:
@@ -209,11 +206,22 @@ class ArmIK:
                         bounds=(lo, hi), method="bounded", options={"xatol": tol, "maxiter": 100})
 
     # -- solve -------------------------------------------------------------------------------------
-    def solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, q7_prev: float | None) -> ArmSolution:
-        """Joint targets reaching the tool pose. `q7_prev=None` forces the grid (cold start)."""
+    def solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, cold: bool) -> ArmSolution:
+        """Joint targets reaching the tool pose; `cold` forces the grid (no previous q7)."""
+        sol = self._solve(T_base_tool, q_prev, None if cold else self._q7)
+        self._q7 = sol.q7 if sol.q is not None else None  # after a failure the next frame searches it all
+        return sol
+
+    def _solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, q7_prev: float | None) -> ArmSolution:
         T_E = T_base_tool @ self.T_tool_E
         t = _Target(T_E, T_E @ self._T_E_flange)
         best, grid = self._search(t, list(map(float, q_prev)), q7_prev)
+        cap = self.p.max_joint_step_rad
+        if cap is not None and q7_prev is not None and best.q is not None and \
+                max(abs(v - a) for v, a in zip(best.q, q_prev, strict=True)) > cap:
+            smooth = self._continue(T_base_tool, q_prev, cap)
+            if smooth is not None:
+                return smooth
         if best.q is None:
             if best.fk_mismatch:
                 reason = pb.HOLD_FK_MISMATCH
@@ -225,9 +233,23 @@ class ArmIK:
         T = geofikpy.franka_fk(best.q, "E") @ self._T_E_tool
         dp = float(np.linalg.norm(T[:3, 3] - T_base_tool[:3, 3]))
         margin = self.p.limit_margin_rad
-        hits = int(((q - Q_MIN < margin) | (Q_MAX - q < margin)).sum())
+        hits = int(((q - self.Q_MIN < margin) | (self.Q_MAX - q < margin)).sum())
         return ArmSolution(q, pb.HOLD_NONE, best.q7, best.branch, best.manipulability, best.score, dp,
                            best.error[1], hits, grid, best.evaluations)
+
+    def _continue(self, T_base_tool: np.ndarray, q_prev: np.ndarray, cap: float) -> ArmSolution | None:
+        """The arm crossed one of GeoFIK's singular seams (at q2 ≈ 0 the j1/j3 split is free, and the
+        best analytic candidate is on the other side, radians away): follow the pose with the
+        numerical IK from the previous joints instead, if that reaches it within the step."""
+        if self._numeric is None:
+            from levr_log.retarget.ik.numeric import NumericIK
+
+            self._numeric = NumericIK(self.robot, self.p)
+        s = self._numeric.solve(T_base_tool, q_prev, False)
+        if s.q is None or float(np.abs(s.q - q_prev).max()) > cap:
+            return None
+        return ArmSolution(s.q, pb.HOLD_NONE, float(s.q[6]), -1, s.manipulability, 0.0, s.position_error_m,
+                           s.orientation_error_rad, s.limit_hits, False, s.evaluations)
 
     def _fk_error(self, q: list[float], t: _Target) -> tuple[float, float] | None:
         """(position m, orientation rad) error of a candidate at E, or None above the tolerance."""
@@ -238,6 +260,19 @@ class ArmIK:
         c = (float(np.vdot(T[:3, :3], t.R_E)) - 1.0) / 2.0  # trace(Rᵀ R_E) = Σ R ∘ R_E
         dr = math.acos(min(1.0, max(-1.0, c)))
         return (dp, dr) if dr <= self._fk_tol_rad else None
+
+
+def _check_franka_kinematics(robot: Robot) -> None:
+    """GeoFIK solves Franka FER/FR3 kinematics only: the arm's flange FK must be GeoFIK's."""
+    rng = np.random.default_rng(0)
+    lim = robot.arm_limits
+    worst = 0.0
+    for _ in range(8):
+        q = rng.uniform(lim.q_min, lim.q_max)
+        worst = max(worst, float(np.abs(robot.T_base_flange(q) - geofikpy.franka_fk(q.tolist(), "F")).max()))
+    if worst > _FK_CHECK_M:
+        raise EmbodimentError(f"{robot.source}: the geofik IK plugin needs Franka FER/FR3 kinematics, but this "
+                              f"arm's flange is {worst * 1e3:.1f} mm from GeoFIK's; use `ik: {{type: numeric}}`")
 
 
 def _parabola(xs: list[float], ys: list[float]) -> tuple[float, float, float]:
