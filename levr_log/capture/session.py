@@ -24,16 +24,22 @@ from levr_log.capture.quest import QuestServer, QuestServerConfig, adb_reverse
 from levr_log.capture.quest.pairing import DIALECT_ENUM
 from levr_log.capture.recorder import Recorder, RecorderSummary
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource
+from levr_log.embodiment import Robot, load_embodiment
+from levr_log.embodiment.session import record as embodiment_record
 from levr_log.errors import UserError
 from levr_log.log import SessionClock
-from levr_log.log.metadata import RENDER_METADATA, SCENE_ATTACHMENT, SESSION_METADATA, session_metadata
+from levr_log.log.metadata import (
+    EMBODIMENT_METADATA,
+    RENDER_METADATA,
+    SCENE_ATTACHMENT,
+    SESSION_METADATA,
+    session_metadata,
+)
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models.paths import model_path
 from levr_log.render.views import SCENE_CAMERAS, View, scene_views
 
 CAPTURE_METADATA = "levr.capture"
 _CAMERA_START_S = 10.0
-ROBOT_URDF = "franka_xhand.urdf"
 SIM_STATE_HZ = 1000.0  # every control tick: each rendered frame is then a logged state
 
 Tap = Callable[[str, Message, int], None]
@@ -52,10 +58,18 @@ class CaptureConfig:
     quest: QuestServerConfig = field(default_factory=QuestServerConfig)
     adb_reverse: bool = False
     image_codec: str = RAW
+    embodiment: Robot | None = None  # the robot recorded with (default: franka_xhand)
+
+    @property
+    def robot_model(self) -> Robot:
+        if self.embodiment is None:
+            self.embodiment = load_embodiment()
+        return self.embodiment
 
     def as_dict(self) -> dict:
         return {
             "out": str(self.out), "task": self.task, "robot": self.robot, "duration_s": self.duration_s,
+            "embodiment": self.robot_model.name,
             "adb_reverse": self.adb_reverse, "image_codec": self.image_codec,
             "quest": dataclasses.asdict(self.quest),
             "cameras": {name: {"type": c.type, **dataclasses.asdict(c)} for name, c in self.cameras},
@@ -133,7 +147,9 @@ class Capture:
                 src.open()
             if cfg.robot:
                 sim_rate = SIM_STATE_HZ if cfg.sim_views else 0.0
-                self.robot = RobotStateSource(RobotStateConfig(cfg.robot, sim_rate_hz=sim_rate), self.emit).connect()
+                rob = cfg.robot_model
+                self.robot = RobotStateSource(RobotStateConfig(cfg.robot, sim_rate_hz=sim_rate, arm_names=rob.arm_joints,
+                                                               hand_names=rob.ee_joints), self.emit).connect()
             if cfg.sim_views:
                 from levr_log.render.renderer import load_scene, view_cameras
 
@@ -150,10 +166,12 @@ class Capture:
 
     def start(self) -> Capture:
         cfg = self.config
-        meta = {SESSION_METADATA: self._session_record(None), CAPTURE_METADATA: {"config": json.dumps(cfg.as_dict())}}
-        urdf = model_path(ROBOT_URDF).read_text()
+        emb_meta, emb_files = embodiment_record(cfg.robot_model)
+        meta = {SESSION_METADATA: self._session_record(None), CAPTURE_METADATA: {"config": json.dumps(cfg.as_dict())},
+                EMBODIMENT_METADATA: emb_meta}
+        urdf = cfg.robot_model.urdf_text()
         attachments: dict[str, bytes | tuple[bytes, str]] = {
-            ROBOT_URDF: urdf.encode(),
+            **emb_files,
             "capture.json": json.dumps(cfg.as_dict(), indent=2).encode(),
         }
         if cfg.sim_views:
@@ -345,6 +363,7 @@ def capture_config(
     adb: bool = False,
     pinky_shifted: bool | None = None,
     image_codec: str = RAW,
+    embodiment: Robot | None = None,
 ) -> CaptureConfig:
     """The config `levr capture`'s options describe (camera specs parsed, names unique)."""
     views: list[View] = scene_views() if sim_cameras else []
@@ -366,7 +385,7 @@ def capture_config(
     quest = QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=udp_port, pinky_shifted=pinky_shifted)
     return CaptureConfig(out=Path(out), task=task, cameras=specs, sim_views=views, robot=robot, duration_s=duration_s,
                          quest=quest,
-                         adb_reverse=adb, image_codec=image_codec)
+                         adb_reverse=adb, image_codec=image_codec, embodiment=embodiment)
 
 
 @contextlib.contextmanager

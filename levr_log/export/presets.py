@@ -1,11 +1,14 @@
 """Dataset schemas: which features an export writes, named how, filled from a plan's sampled values.
+Every schema is made for the embodiment the session is of (`preset(name, robot)`): its joints name
+the features and its `robot_type` is the dataset's.
 
-- `lefranx` reproduces the reference (LeFranX) dataset exactly: `robot_type="franka_fer_xhand"`,
+- `lefranx` (the Franka + XHand only) reproduces the reference (LeFranX) dataset exactly: `robot_type="franka_fer_xhand"`,
   `action` float32[19] = `arm_joint_0..6.pos` + `hand_joint_0..11.pos`, `observation.state`
   float32[54] = arm pos 7, arm vel 7, `arm_ee_pose.00..15` (O_T_EE column-major), hand pos 12,
   hand "torque" 12 (the XHand reports motor current, mA), cameras 240×320×3 as
   `observation.images.<name>` with the reference's third-person camera called `tpv`.
-- `levr` (default) keeps the same 19/54 layout under real joint names and adds what only raw
+- `levr` (default) keeps that layout — arm pos, arm vel, flange pose, end-effector pos, effort —
+  under the embodiment's real joint names (19/54-D for the Franka + XHand) and adds what only raw
   logging can give: per tracked hand `operator.<side>.wrist_pose` (x, y, z, qx, qy, qz, qw in the
   base frame), `operator.<side>.landmarks` (21 points in the base frame) and `operator.<side>.tracking_valid`.
   They are deliberately *not* `observation.*`: a policy does not have the operator's hand at
@@ -18,9 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from levr_log.embodiment import Robot
+from levr_log.errors import UserError
 from levr_log.export import operator
 from levr_log.export.plan import EpisodePlan
-from levr_log.export.streams import ARM_NAMES, HAND_NAMES
 from levr_log.viz.geometry import T_base_vr, points_to_base
 
 IMAGE_NAMES = ["height", "width", "channels"]
@@ -81,19 +85,24 @@ class Preset:
         return {k: np.ascontiguousarray(a, dtype=np.float32) for k, a in out.items()}
 
 
-def _levr_state_names() -> tuple[str, ...]:
-    return (
-        tuple(f"{n}.pos" for n in ARM_NAMES)
-        + tuple(f"{n}.vel" for n in ARM_NAMES)
-        + tuple(f"ee_pose.{i:02d}" for i in range(16))
-        + tuple(f"{n}.pos" for n in HAND_NAMES)
-        + tuple(f"{n}.effort" for n in HAND_NAMES)
+LEFRANX_ROBOT_TYPE = "franka_fer_xhand"
+
+
+def _levr(robot: Robot) -> Preset:
+    arm, ee = robot.arm_joints, robot.ee_joints
+    return Preset(
+        name="levr", robot_type=robot.spec.robot_type,
+        action_names=tuple(f"{n}.pos" for n in arm + ee),
+        state_names=(tuple(f"{n}.pos" for n in arm) + tuple(f"{n}.vel" for n in arm)
+                     + tuple(f"ee_pose.{i:02d}" for i in range(16))
+                     + tuple(f"{n}.pos" for n in ee) + tuple(f"{n}.effort" for n in ee)),
+        operator_features=True,
     )
 
 
 LEFRANX = Preset(
     name="lefranx",
-    robot_type="franka_fer_xhand",
+    robot_type=LEFRANX_ROBOT_TYPE,
     action_names=tuple(f"arm_joint_{i}.pos" for i in range(7)) + tuple(f"hand_joint_{i}.pos" for i in range(12)),
     state_names=(
         tuple(f"arm_joint_{i}.pos" for i in range(7))
@@ -105,32 +114,39 @@ LEFRANX = Preset(
     camera_renames=(("third_person", "tpv"),),
 )
 
-LEVR = Preset(
-    name="levr",
-    robot_type="franka_fer_xhand",
-    action_names=tuple(f"{n}.pos" for n in ARM_NAMES + HAND_NAMES),
-    state_names=_levr_state_names(),
-    operator_features=True,
-)
 
-# lerobot-rollout (LeRobot 0.6) feeds a policy only the `.pos`/`.vel` state features of a robot
-# (lerobot/rollout/context.py), so a policy trained on the 54-D lefranx state cannot be rolled
-# out. `joints` keeps the reference's names but only those channels (hand velocity instead of
-# the O_T_EE and hand-current channels): 7 + 7 + 12 + 12 = 38-D. `--robot.state=joints` on the
-# levr_franka_xhand plugin records and rolls out the same layout.
-JOINTS = Preset(
-    name="joints",
-    robot_type="franka_fer_xhand",
-    action_names=LEFRANX.action_names,
-    state_names=(
-        tuple(f"arm_joint_{i}.pos" for i in range(7))
-        + tuple(f"arm_joint_{i}.vel" for i in range(7))
-        + tuple(f"hand_joint_{i}.pos" for i in range(12))
-        + tuple(f"hand_joint_{i}.vel" for i in range(12))
-    ),
-    camera_renames=LEFRANX.camera_renames,
-    state_columns=("arm.pos", "arm.vel", "hand.pos", "hand.vel"),
-)
+def _joints(robot: Robot) -> Preset:
+    """lerobot-rollout (LeRobot 0.6) feeds a policy only the `.pos`/`.vel` state features of a robot
+    (lerobot/rollout/context.py), so a policy trained on the 54-D lefranx state cannot be rolled
+    out. `joints` keeps the reference's index names but only those channels (arm pos, arm vel,
+    end-effector pos, end-effector vel: 38-D for the Franka + XHand). `--robot.state=joints` on
+    levr's LeRobot robot records and rolls out the same layout."""
+    ee = "hand" if robot.ee_kind == "hand" else "gripper"
+    na, ne = robot.arm_dof, robot.ee_dof
+    return Preset(
+        name="joints", robot_type=robot.spec.robot_type,
+        action_names=tuple(f"arm_joint_{i}.pos" for i in range(na)) + tuple(f"{ee}_joint_{i}.pos" for i in range(ne)),
+        state_names=(tuple(f"arm_joint_{i}.pos" for i in range(na)) + tuple(f"arm_joint_{i}.vel" for i in range(na))
+                     + tuple(f"{ee}_joint_{i}.pos" for i in range(ne)) + tuple(f"{ee}_joint_{i}.vel" for i in range(ne))),
+        camera_renames=LEFRANX.camera_renames,
+        state_columns=("arm.pos", "arm.vel", "hand.pos", "hand.vel"),
+    )
 
-PRESETS: dict[str, Preset] = {p.name: p for p in (LEVR, LEFRANX, JOINTS)}
-DEFAULT_PRESET = LEVR.name
+
+PRESET_NAMES = ("levr", "lefranx", "joints")
+DEFAULT_PRESET = "levr"
+
+
+def preset(name: str, robot: Robot) -> Preset:
+    """The schema `name` for `robot`'s datasets, or a UserError in one sentence."""
+    if name == "levr":
+        return _levr(robot)
+    if name == "joints":
+        return _joints(robot)
+    if name == "lefranx":
+        if robot.spec.robot_type != LEFRANX_ROBOT_TYPE or (robot.arm_dof, robot.ee_dof) != (7, 12):
+            raise UserError(f"the lefranx preset is the Franka + XHand reference schema; {robot.name} is "
+                            f"{robot.spec.robot_type} ({robot.arm_dof} arm + {robot.ee_dof} end-effector joints): "
+                            "use --preset levr or joints")
+        return LEFRANX
+    raise UserError(f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}")

@@ -35,7 +35,8 @@ from levr_log.errors import UserError
 from levr_log.export import provenance
 from levr_log.export.episodes import windows
 from levr_log.export.plan import EpisodePlan, EpisodeRefused, FeatureReport, Rules, plan_episode
-from levr_log.export.presets import PRESETS
+from levr_log.export.presets import PRESET_NAMES, Preset
+from levr_log.export.presets import preset as make_preset
 from levr_log.export.report import Reporter
 from levr_log.export.retarget_bridge import params_identity
 from levr_log.export.streams import ACTION_SOURCES, derived_kind, derived_source_hash, load_session
@@ -103,6 +104,8 @@ class SessionScan:
     sides: tuple[str, ...]
     episodes: list[tuple[EpisodePlan, str, str, str]]  # (plan, task, outcome, label)
     refused: list[str]
+    preset: Preset  # made for the session's embodiment
+    embodiment: tuple[str, str]  # (name, hash)
 
 
 @dataclass
@@ -161,7 +164,6 @@ def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult
 
 def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: float, c0: float,
          params: dict[str, str] | None) -> ExportResult:
-    preset = PRESETS[req.preset]
     derived, sha256 = _pair_derived(req.sessions, req.retargeted)
     if req.cameras:
         rendered, sha = _pair_by_hash(req.sessions, req.cameras, sha256)
@@ -170,14 +172,15 @@ def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: flo
             derived[i] = derived.get(i, ()) + files
     scan_args = [(i, Path(s), derived.get(i, ()), sha256, req, rules, partial) for i, s in enumerate(req.sessions)]
     with Workers(req.workers, len(scan_args)) as pool:
-        result = _run_with(req, rules, partial, rep, params, preset, scan_args, pool)
+        result = _run_with(req, rules, partial, rep, params, scan_args, pool)
     result.wall_s, result.cpu_s = time.perf_counter() - t0, _cpu_s() - c0  # workers reaped: their CPU counts
     return result
 
 
-def _run_with(req, rules, partial, rep, params, preset, scan_args, pool: Workers) -> ExportResult:
+def _run_with(req, rules, partial, rep, params, scan_args, pool: Workers) -> ExportResult:
     rep.phase("scanning sessions", len(scan_args))
     scans = pool.map(_scan_one, scan_args, rep)
+    preset = _common_preset(scans)
     refused = [r for s in scans for r in s.refused]
     if refused and not req.skip_invalid:
         more = f" ({len(refused) - 1} more; --skip-invalid exports the rest)" if len(refused) > 1 else " (--skip-invalid exports the rest)"
@@ -188,7 +191,7 @@ def _run_with(req, rules, partial, rep, params, preset, scan_args, pool: Workers
     jobs = [
         ShardJob(
             index=s.index, session=s.session, root=partial / "shards" / f"{s.index:04d}",
-            repo_id=f"{req.repo_id}-shard{s.index:04d}", preset=preset.name, features=features,
+            repo_id=f"{req.repo_id}-shard{s.index:04d}", preset=preset, features=features,
             sides=tracking_sides, fps=rules.fps, episodes=[(p, task) for p, task, _, _ in s.episodes],
             cameras=s.cameras, encoding=req.encoding,
             decode_threads=max(1, (os.cpu_count() or 2) // max(1, min(req.workers, len(scans)))),
@@ -199,7 +202,8 @@ def _run_with(req, rules, partial, rep, params, preset, scan_args, pool: Workers
     if not jobs:
         raise UserError("no episode is left to export" + (f": {refused[0]}" if refused else ""))
     fingerprint = provenance.digest({
-        "sessions": [s.sha256 for s in scans], "preset": preset.name, "rules": rules.as_dict(),
+        "sessions": [s.sha256 for s in scans], "preset": preset.name, "embodiment": scans[0].embodiment,
+        "rules": rules.as_dict(),
         "encoding": req.encoding.as_dict(), "actions": req.actions, "task": req.task, "repo_id": req.repo_id,
         "skip_invalid": req.skip_invalid, "params": params["hash"] if params else "",
         "features": features, "levr": _levr_version(),
@@ -238,7 +242,10 @@ def _run_with(req, rules, partial, rep, params, preset, scan_args, pool: Workers
 # -- scanning -------------------------------------------------------------------------------------
 def _scan_one(args) -> SessionScan:
     index, session, derived, sha256, req, rules, partial = args
-    preset = PRESETS[req.preset]
+    from levr_log.embodiment.session import session_embodiment
+
+    robot = session_embodiment(session)
+    preset = make_preset(req.preset, robot)
     with LogFile(session) as lf:
         has_retarget = topics.RETARGET_ARM in lf.topics
         renderable = topics.SIM_STATE in lf.topics and RENDER_METADATA in lf.metadata() and not any(
@@ -253,7 +260,7 @@ def _scan_one(args) -> SessionScan:
         from levr_log.render.session import render_to_file
 
         derived = (*derived, render_to_file(session, partial / "derived" / f"{index:04d}-{session.stem}.cameras.mcap"))
-    s = load_session(session, derived, action_source=req.actions, sha256=sha256)
+    s = load_session(session, derived, action_source=req.actions, sha256=sha256, robot=robot)
     sides = tuple(sorted(s.tracking)) or ("right",)
     episodes, refused = [], []
     wins = windows(s.events, s.start_ns, s.end_ns)
@@ -267,7 +274,18 @@ def _scan_one(args) -> SessionScan:
         episodes.append((plan, req.task or w.task or s.task or "teleoperation", w.outcome, label))
     cams = {c: CameraSource(ci.topic, (ci.height, ci.width), ci.file) for c, ci in s.cameras.items()}
     unit = s.hand_state.effort_unit if s.hand_state is not None else ""
-    return SessionScan(index, session, tuple(derived), s.sha256, s.derived_metadata, unit, cams, sides, episodes, refused)
+    return SessionScan(index, session, tuple(derived), s.sha256, s.derived_metadata, unit, cams, sides, episodes, refused,
+                       preset, (robot.name, robot.hash))
+
+
+def _common_preset(scans: list[SessionScan]) -> Preset:
+    """One dataset is one robot: every session must be of the same embodiment."""
+    first = scans[0]
+    for s in scans[1:]:
+        if s.embodiment != first.embodiment:
+            raise UserError(f"sessions are of different robots: {first.session.name} is {first.embodiment[0]}, "
+                            f"{s.session.name} is {s.embodiment[0]}; one dataset needs one embodiment")
+    return first.preset
 
 
 def _common_schema(scans: list[SessionScan]) -> tuple[dict[str, CameraSource], tuple[str, ...]]:
@@ -402,6 +420,7 @@ def _provenance(req, rules, preset, scans, episodes, refused, fingerprint, param
     return {
         "levr_version": _levr_version(),
         "preset": preset,
+        "embodiment": {"name": scans[0].embodiment[0], "hash": scans[0].embodiment[1]},
         "fps": rules.fps,
         "rules": rules.as_dict(),
         "encoding": req.encoding.as_dict(),
@@ -431,8 +450,8 @@ def _provenance(req, rules, preset, scans, episodes, refused, fingerprint, param
 def _check_request(req: ExportRequest) -> None:
     if not req.sessions:
         raise UserError("no session files were given")
-    if req.preset not in PRESETS:
-        raise UserError(f"unknown preset {req.preset!r}; choose one of {', '.join(PRESETS)}")
+    if req.preset not in PRESET_NAMES:
+        raise UserError(f"unknown preset {req.preset!r}; choose one of {', '.join(PRESET_NAMES)}")
     if req.actions not in ACTION_SOURCES:
         raise UserError(f"--actions must be one of {', '.join(ACTION_SOURCES)}, not {req.actions!r}")
     if req.fps <= 0 or req.fps > 1000:

@@ -1,7 +1,7 @@
 """Everything an export needs from one session, as arrays: one pass over its files.
 
-Joint vectors are put in a fixed order *by name* (arm `fer_joint1..7`, hand in
-`levr_log.models.xhand.JOINT_NAMES` order), never by index. Camera frames are not decoded here —
+Joint vectors are put in a fixed order *by name* — the embodiment's arm joints, then its end
+effector's (levr_log/embodiment) — never by index. Camera frames are not decoded here —
 only their times are kept (a frame's log time identifies it in the file), so the writer can fetch
 exactly the frames the plan chose in a second, streaming pass. The scan reads in file order (no
 log-time merge heap, a third of the scan's cost) and sorts every series itself.
@@ -27,22 +27,21 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from levr_log.embodiment import Robot
+from levr_log.embodiment.session import session_embodiment
 from levr_log.errors import UserError
 from levr_log.log import LogFile, topics
-from levr_log.log.metadata import DERIVED_METADATA, SESSION_METADATA, file_sha256
+from levr_log.log.metadata import DERIVED_METADATA, EMBODIMENT_METADATA, SESSION_METADATA, file_sha256
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from levr_log.render.timeline import SimTimeline
 
-ARM_NAMES: tuple[str, ...] = tuple(franka.JOINT_NAMES)
-HAND_NAMES: tuple[str, ...] = tuple(xhand.JOINT_NAMES)
 RETARGET_TOPICS = (topics.RETARGET_ARM, topics.RETARGET_HAND)
 ACTION_SOURCES = ("retarget", "commands")
 
 
 @dataclass
 class JointSeries:
-    """A joint group over time, columns in `ARM_NAMES` / `HAND_NAMES` order."""
+    """A joint group over time, columns in the embodiment's order for the group."""
 
     t_ns: np.ndarray  # int64 [n], sorted
     position: np.ndarray  # float64 [n, d]
@@ -92,6 +91,7 @@ class SessionStreams:
     # VR→base calibration from /tf_static (parent "base", child "vr"): R_cal [3, 3], t [3] (m).
     calibration: tuple[np.ndarray, np.ndarray] | None = None
     sim: SimTimeline | None = None  # a sim session's sim ↔ host clock pairs
+    robot: Robot | None = None  # the embodiment the state and the actions are of
 
     @property
     def task(self) -> str:
@@ -212,6 +212,7 @@ def load_session(
     *,
     action_source: str = "retarget",
     sha256: Mapping[str, str] | None = None,
+    robot: Robot | None = None,
 ) -> SessionStreams:
     """Read one session (and its derived retargeting files) into arrays.
 
@@ -227,10 +228,15 @@ def load_session(
     derived_paths = tuple(Path(p) for p in derived)
     kinds = {p: derived_kind(p) for p in derived_paths}
     retarget_derived = any(k == "retarget" for k in kinds.values())
-    arm_state = _Joints(ARM_NAMES, topics.ROBOT_ARM_STATE, path, ee_pose=True)
-    hand_state = _Joints(HAND_NAMES, topics.ROBOT_HAND_STATE, path)
-    arm_act = _Joints(ARM_NAMES, topics.RETARGET_ARM if action_source == "retarget" else topics.ROBOT_ARM_COMMAND, path)
-    hand_act = _Joints(HAND_NAMES, topics.RETARGET_HAND if action_source == "retarget" else topics.ROBOT_HAND_COMMAND, path)
+    robot = robot if robot is not None else session_embodiment(path)
+    for d in derived_paths:
+        if kinds[d] == "retarget":
+            _same_embodiment(d, robot, path)
+    arm_names, hand_names = robot.arm_joints, robot.ee_joints
+    arm_state = _Joints(arm_names, topics.ROBOT_ARM_STATE, path, ee_pose=True)
+    hand_state = _Joints(hand_names, topics.ROBOT_HAND_STATE, path)
+    arm_act = _Joints(arm_names, topics.RETARGET_ARM if action_source == "retarget" else topics.ROBOT_ARM_COMMAND, path)
+    hand_act = _Joints(hand_names, topics.RETARGET_HAND if action_source == "retarget" else topics.ROBOT_HAND_COMMAND, path)
     tracking = {side: _Tracking() for side in topics.HAND_TOPICS}
     side_of = {t: s for s, t in topics.HAND_TOPICS.items()}
     cam_times: dict[str, list[int]] = {}
@@ -263,7 +269,7 @@ def load_session(
                 if action_topic_wanted(topic, is_derived):
                     msg = m.msg
                     if topic == topics.RETARGET_HAND and msg.side not in (pb.RIGHT, pb.SIDE_UNSPECIFIED):
-                        continue  # the XHand is a right hand
+                        continue  # the robot's hand is a right hand
                     (arm_act if topic in (topics.RETARGET_ARM, topics.ROBOT_ARM_COMMAND) else hand_act).add(m.log_time_ns, msg)
                 elif is_derived and kinds[file] != "cameras":
                     continue
@@ -325,7 +331,21 @@ def load_session(
         sha256=sha,
         calibration=calibration,
         sim=sim,
+        robot=robot,
     )
+
+
+def _same_embodiment(derived: Path, robot: Robot, session: Path) -> None:
+    """Actions for another robot than the session's state cannot go into one dataset row."""
+    with LogFile(derived) as lf:
+        meta = lf.metadata()
+    name = meta.get(DERIVED_METADATA, {}).get("embodiment") or meta.get(EMBODIMENT_METADATA, {}).get("name")
+    h = meta.get(DERIVED_METADATA, {}).get("embodiment_hash", "")
+    if name and (name != robot.name or (h and h != robot.hash)):
+        raise UserError(
+            f"{derived.name} holds actions for {name}, but {session.name}'s robot state is {robot.name}'s: "
+            f"replay them onto that robot (`levr replay {session.name} --retargeted {derived.name} --to mujoco "
+            f"--embodiment {name} --log REPLAY.mcap`) and export the replay")
 
 
 def derived_kind(path: Path) -> str:

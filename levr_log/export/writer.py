@@ -18,7 +18,7 @@ from pathlib import Path
 
 from levr_log.export.frames import iter_tick_frames
 from levr_log.export.plan import EpisodePlan
-from levr_log.export.presets import PRESETS
+from levr_log.export.presets import Preset
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class ShardJob:
     session: Path
     root: Path
     repo_id: str
-    preset: str
+    preset: Preset
     features: dict
     sides: tuple[str, ...]
     fps: int
@@ -91,7 +91,7 @@ def write_shard(job: ShardJob, progress: ProgressFn | None = None) -> dict:
     from levr_log.export.image_stats import exact_uint8_image_stats
 
     quiet_codecs()
-    preset = PRESETS[job.preset]
+    preset = job.preset
     t0, c0 = time.perf_counter(), time.process_time()
     with exact_uint8_image_stats():
         ds = LeRobotDataset.create(

@@ -11,6 +11,7 @@ from pathlib import Path
 from levr_log.capture.quest.server import QuestServerConfig
 from levr_log.capture.robot_state import split_address
 from levr_log.capture.session import Capture, CaptureSummary, capture_config
+from levr_log.embodiment import DEFAULT, load_embodiment
 from levr_log.errors import UserError
 from levr_log.live.clutch import ClutchKey
 from levr_log.live.teleop import Teleop
@@ -26,7 +27,8 @@ TELEOP_METADATA = "levr.teleop"
 class TeleopConfig:
     out: Path
     robot: str = "127.0.0.1:5000"
-    params: str | None = None  # file or shipped name; default xhand_franka
+    params: str | None = None  # file or shipped name; default: the embodiment's own set
+    embodiment: str | None = None  # built-in name or YAML; default franka_xhand
     secret: str | None = None
     task: str = ""
     cameras: list[str] = field(default_factory=list)
@@ -57,7 +59,8 @@ def run_teleop(
     # CPython's default 5 ms switch interval a tracking frame can wait several of those before it
     # runs. A shorter interval costs a little throughput and bounds that wait.
     sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
-    params = load_params(cfg.params or "xhand_franka")
+    robot = load_embodiment(cfg.embodiment or DEFAULT)
+    params = load_params(cfg.params or robot.spec.params)
     host, port = split_address(cfg.robot)
     try:
         # One reconnect attempt per request: the frame path must not sleep through a backoff.
@@ -67,8 +70,8 @@ def run_teleop(
     q = cfg.quest
     cap_cfg = capture_config(out=cfg.out, task=cfg.task, cameras=cfg.cameras, sim_cameras=cfg.sim_cameras,
                              robot=cfg.robot, duration_s=cfg.duration_s, tcp_port=q.tcp_port, udp_port=q.udp_port,
-                             bind=q.bind, pinky_shifted=q.pinky_shifted)
-    teleop = Teleop(RetargetPipeline(params), client)
+                             bind=q.bind, pinky_shifted=q.pinky_shifted, embodiment=robot)
+    teleop = Teleop(RetargetPipeline(params, robot), client)
     cap = Capture(cap_cfg, tap=teleop.tap)
     teleop.capture = cap
     key = ClutchKey(teleop.toggle_key_clutch) if cfg.key_clutch else None

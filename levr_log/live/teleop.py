@@ -25,7 +25,6 @@ from google.protobuf.message import Message
 
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from levr_log.retarget import RetargetPipeline
 from levr_log.robot.client import InvalidTarget, RobotClient, RobotError, RobotRefused
 
@@ -186,8 +185,9 @@ class Teleop:
                 hand = out
         if arm is None:
             return
-        q_arm = _by_name(arm.names, arm.position, franka.JOINT_NAMES)
-        q_hand = _by_name(hand.names, hand.position, xhand.JOINT_NAMES) if hand is not None else None
+        robot = self.pipeline.robot
+        q_arm = _by_name(arm.names, arm.position, robot.arm_joints)
+        q_hand = _by_name(hand.names, hand.position, robot.ee_joints) if hand is not None else None
         self.targets = (q_arm, q_hand)
         if not self.send:
             self.counters["offered"] += 1
@@ -244,8 +244,9 @@ class Teleop:
         sent = self.client.last_sent_mono_ns
         seq = self._seq
         self._seq += 1
-        for group, names, q, topic in (("arm", franka.JOINT_NAMES, q_arm, topics.ROBOT_ARM_COMMAND),
-                                       ("hand", xhand.JOINT_NAMES, q_hand, topics.ROBOT_HAND_COMMAND)):
+        robot = self.pipeline.robot
+        for group, names, q, topic in (("arm", robot.arm_joints, q_arm, topics.ROBOT_ARM_COMMAND),
+                                       ("hand", robot.ee_joints, q_hand, topics.ROBOT_HAND_COMMAND)):
             if q is None:
                 continue
             cmd = pb.JointCommand(group=group, names=names, position=np.asarray(q).tolist(), source="teleop",

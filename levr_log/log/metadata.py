@@ -14,6 +14,10 @@ SESSION_METADATA = "levr.session"
 DERIVED_METADATA = "levr.derived"
 # What `levr render` should draw for a sim session: the camera views asked for at capture.
 RENDER_METADATA = "levr.render"
+# The robot a session was recorded with (levr_log/embodiment): name, hash; the resolved YAML is the
+# attachment EMBODIMENT_ATTACHMENT.
+EMBODIMENT_METADATA = "levr.embodiment"
+EMBODIMENT_ATTACHMENT = "embodiment.yaml"
 # The MJCF a sim session's robot server ran (what `levr render` draws the logged state with).
 SCENE_ATTACHMENT = "scene.xml"
 

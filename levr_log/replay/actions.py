@@ -1,5 +1,6 @@
 """The actions to replay: `/retarget/arm` + `/retarget/hand` of a session (or of a derived file),
-as arrays on the source's log-time axis, assembled by joint name."""
+as arrays on the source's log-time axis, assembled by joint name for the embodiment they are for
+(the derived file's, else the session's)."""
 
 from __future__ import annotations
 
@@ -9,18 +10,21 @@ from pathlib import Path
 
 import numpy as np
 
+from levr_log.embodiment import Robot
+from levr_log.embodiment.session import session_embodiment
 from levr_log.errors import UserError
-from levr_log.log import SessionReader, topics
-from levr_log.models import franka, xhand
+from levr_log.log import LogFile, SessionReader, topics
+from levr_log.log.metadata import EMBODIMENT_METADATA
 
 
 @dataclass(frozen=True)
 class Actions:
     t_ns: np.ndarray  # (N,) source log times of the arm outputs
-    q_arm: np.ndarray  # (N, 7) rad, fer_joint1..7
-    q_hand: np.ndarray  # (N, 12) rad, xhand.JOINT_NAMES order (home when the file has no hand)
+    q_arm: np.ndarray  # (N, arm dof) rad, the embodiment's arm joints
+    q_hand: np.ndarray  # (N, ee dof) its end effector's joints (home when the file has none)
     has_hand: bool
     source: Path  # the file the actions came from
+    robot: Robot  # the embodiment they are for
     task: str = ""
 
     def __len__(self) -> int:
@@ -39,9 +43,19 @@ def _by_name(names, position, wanted: tuple[str, ...], where: str) -> np.ndarray
     return np.array([position[index[n]] for n in wanted], dtype=float)
 
 
-def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[str] | None = None) -> Actions:
-    """Actions from `retargeted` when given (a `levr retarget` output), else from the session."""
+def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[str] | None = None,
+                 robot: Robot | None = None) -> Actions:
+    """Actions from `retargeted` when given (a `levr retarget` output), else from the session; for
+    the embodiment that file names (a UserError if `robot` is given and differs)."""
     source = Path(retargeted) if retargeted else Path(session)
+    with LogFile(source) as lf:
+        own = session_embodiment(lf) if (EMBODIMENT_METADATA in lf.metadata() or not retargeted) else None
+    if own is None:
+        own = session_embodiment(session)
+    if robot is not None and robot.hash != own.hash:
+        raise UserError(f"{source} holds actions for {own.name}, not {robot.name}: retarget onto {robot.name} first "
+                        f"(`levr retarget {session} --embodiment {robot.name}`)")
+    robot = own
     with SessionReader([session]) as r:
         task = next((m.msg.text for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.TASK), "")
     with SessionReader([source]) as r:
@@ -50,10 +64,10 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
             msg = m.msg
             if m.topic == topics.RETARGET_ARM:
                 arm_t.append(m.log_time_ns)
-                arm_q.append(_by_name(msg.names, msg.position, franka.JOINT_NAMES, f"{source}: /retarget/arm"))
-            elif msg.side in (0, 2):  # the XHand is a right hand
+                arm_q.append(_by_name(msg.names, msg.position, robot.arm_joints, f"{source}: /retarget/arm"))
+            elif msg.side in (0, 2):  # the robot's hand is a right hand
                 hand_t.append(m.log_time_ns)
-                hand_q.append(_by_name(msg.names, msg.position, xhand.JOINT_NAMES, f"{source}: /retarget/hand"))
+                hand_q.append(_by_name(msg.names, msg.position, robot.ee_joints, f"{source}: /retarget/hand"))
     if not arm_t:
         hint = "" if retargeted else "; run `levr retarget` first and pass its output with --retargeted"
         raise UserError(f"{source}: no /retarget/arm messages to replay{hint}")
@@ -61,8 +75,8 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
     if hand_t:
         # Each arm frame takes the latest hand output at or before it (same frame: same log time).
         idx = np.searchsorted(np.array(hand_t, dtype=np.int64), t, side="right") - 1
-        hand = np.array(hand_q)[np.maximum(idx, 0)]
-        hand[idx < 0] = hand[idx >= 0][0] if (idx >= 0).any() else xhand.Q_HOME_RAD
+        hand = np.array(hand_q).reshape(len(hand_q), robot.ee_dof)[np.maximum(idx, 0)]
+        hand[idx < 0] = hand[idx >= 0][0] if (idx >= 0).any() else robot.home_ee
     else:
-        hand = np.tile(np.array(xhand.Q_HOME_RAD), (len(t), 1))
-    return Actions(t, np.array(arm_q), hand, bool(hand_t), source, task)
+        hand = np.tile(np.asarray(robot.home_ee), (len(t), 1))
+    return Actions(t, np.array(arm_q), hand, bool(hand_t), source, robot, task)

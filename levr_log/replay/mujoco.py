@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from levr_log.errors import UserError
-from levr_log.models import franka, xhand
 from levr_log.render.views import SCENE_CAMERAS, View
 from levr_log.replay.actions import Actions
 from levr_log.replay.recording import ReplayLog
@@ -26,9 +25,6 @@ FPS = 30
 SETTLE_S = 0.5  # played after the last action so the arm can arrive
 HAND_STATE_EVERY = 10  # ticks: the hand state is logged at 100 Hz like a capture's
 MAX_MOVE_S = 120.0
-JOINTS = franka.JOINT_NAMES + xhand.JOINT_NAMES
-
-
 def action_ticks(actions: Actions, speed: float, period_s: float) -> np.ndarray:
     """Control tick at which each action is applied (original timing divided by `speed`)."""
     return np.round((actions.t_ns - actions.t_ns[0]) / 1e9 / speed / period_s).astype(np.int64)
@@ -54,7 +50,9 @@ def replay_mujoco(
     if speed <= 0 or not math.isfinite(speed):
         raise UserError(f"--speed must be above 0, got {speed:g}")
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    backend = SimBackend(SimConfig(scene=scene))
+    robot = actions.robot
+    joints = robot.joint_names
+    backend = SimBackend(SimConfig(scene=scene), robot)
     arm_lim, hand_lim = backend.limits()
     loop = ControlLoop(backend, arm_lim, hand_lim, realtime=False, watchdog_s=math.inf)
     loop.begin()
@@ -81,26 +79,23 @@ def replay_mujoco(
     due = action_ticks(actions, speed, loop.period_s)
     settle = round(SETTLE_S / loop.period_s)
     n_ticks = int(due[-1]) + settle
-    frames = frame_ticks(n_ticks, FPS, loop.period_s) if (render or log) and cameras else np.zeros(0, np.int64)
+    frames = frame_ticks(n_ticks, FPS, loop.period_s) if render and cameras else np.zeros(0, np.int64)
 
     renderer = video = None
     views = [View(c, camera=c) for c in cameras]
-    rec = ReplayLog(log, actions, target="mujoco", speed=speed) if log else None
-    if render or (rec and cameras):
-        from levr_log.render import SceneRenderer, load_scene
-
-        renderer = SceneRenderer(load_scene(backend.scene_xml(), views), views)
+    rec = ReplayLog(log, actions, target="mujoco", speed=speed, scene_xml=backend.scene_xml(), views=views) \
+        if log else None
     if render:
+        from levr_log.render import SceneRenderer, load_scene
         from levr_log.replay.video import VideoWriter
 
+        renderer = SceneRenderer(load_scene(backend.scene_xml(), views), views)
         video = VideoWriter(render, sum(v.width for v in views), views[0].height, FPS)
-    if rec and renderer:
-        for v in views:
-            rec.calibration(renderer.calibration(v))
 
-    track = TrackingAccumulator(JOINTS, n_ticks + 1)
-    servo = TrackingAccumulator(JOINTS, n_ticks + 1)
-    measured, setpoint = np.empty(len(JOINTS)), np.empty(len(JOINTS))
+    track = TrackingAccumulator(joints, n_ticks + 1)
+    servo = TrackingAccumulator(joints, n_ticks + 1)
+    measured, setpoint = np.empty(len(joints)), np.empty(len(joints))
+    na = robot.arm_dof
     cmd = np.concatenate([actions.q_arm[0], actions.q_hand[0]])
     i, f = 0, 0
     n = len(actions)
@@ -116,17 +111,16 @@ def replay_mujoco(
                 rec.arm_state(t_s, s.q, s.dq, s.tau, s.T_base_ee, k)
                 if k % HAND_STATE_EVERY == 0:
                     rec.hand_state(t_s, s.hand_q, s.hand_dq, s.hand_effort, k)
-            if f < len(frames) and frames[f] == k:
+                # The replay's simulated time starts with its timeline (the slow move before it is not
+                # part of the replay), so frames and the export's grid start with the first action.
+                rec.sim_state(t_s, k, round(k * loop.period_s * 1e9), backend.data.qpos)
+            if video and f < len(frames) and frames[f] == k:
                 images = renderer.render(backend.data.qpos)
-                if video:
-                    video.write(np.concatenate([images[c] for c in cameras], axis=1))
-                if rec:
-                    for c in cameras:
-                        rec.image(t_s, c, images[c])
+                video.write(np.concatenate([images[c] for c in cameras], axis=1))
                 f += 1
             if 0 < k <= due[-1]:
-                measured[:7], measured[7:] = s.q, s.hand_q
-                setpoint[:7], setpoint[7:] = tick.q_sp, tick.hand_q_sp
+                measured[:na], measured[na:] = s.q, s.hand_q
+                setpoint[:na], setpoint[na:] = tick.q_sp, tick.hand_q_sp
                 track.add(cmd, measured)
                 servo.add(setpoint, measured)
             while i < n and due[i] <= k:
@@ -150,5 +144,6 @@ def replay_mujoco(
         wall_s=time.perf_counter() - wall0, cpu_s=time.process_time() - cpu0, tracking=track.result(),
         servo=servo.result(), video=render, video_frames=video.frames if video else 0, video_codec=video.codec if video else "",
         log=log, notes=[] if actions.has_hand else ["the actions have no hand: the hand held its home pose"],
+        arm_joints=robot.arm_joints,
     )
 

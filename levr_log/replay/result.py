@@ -24,6 +24,7 @@ class ReplayResult:
     log: Path | None = None
     refused: int = 0
     notes: list[str] = field(default_factory=list)
+    arm_joints: tuple[str, ...] = ()  # which of the tracked joints are the arm's (the rest: end effector)
 
     @property
     def speed_x(self) -> float:

@@ -19,7 +19,7 @@ import numpy as np
 
 from levr_log.errors import UserError
 from levr_log.replay.actions import Actions
-from levr_log.replay.mujoco import JOINTS, SETTLE_S
+from levr_log.replay.mujoco import SETTLE_S
 from levr_log.replay.recording import ReplayLog
 from levr_log.replay.result import ReplayResult
 from levr_log.replay.tracking import TrackingAccumulator
@@ -139,7 +139,7 @@ def replay_robot(
                         rec.hand_state(t, s.hand_q, s.hand_dq, s.hand_effort, s.tick)
             rec.close(playback_s)
 
-    names = JOINTS if with_hand else JOINTS[:7]
+    names = actions.robot.joint_names if with_hand else actions.robot.arm_joints
     track = TrackingAccumulator(names)
     sent_t = np.array([t for t, _ in sent], dtype=np.int64)
     for recv_ns, measured, _ in samples:
@@ -151,4 +151,5 @@ def replay_robot(
         playback_s=playback_s, move_to_start_s=move_s, wall_s=time.perf_counter() - wall0,
         cpu_s=time.process_time() - cpu0, tracking=track.result(), log=log, refused=refused,
         notes=[] if with_hand else ["the server has no hand: only the arm was replayed"],
+        arm_joints=actions.robot.arm_joints,
     )

@@ -33,8 +33,11 @@ def run_replay(
     yes: bool = False,
     ask: Callable[[str], bool] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    embodiment: str | None = None,
 ) -> ReplayResult:
-    actions = load_actions(session, retargeted)
+    from levr_log.embodiment import load_embodiment
+
+    actions = load_actions(session, retargeted, load_embodiment(embodiment) if embodiment else None)
     if to == "mujoco":
         return replay_mujoco(actions, speed=speed, render=render, cameras=parse_cameras(cameras), log=log,
                              progress=progress)
@@ -55,13 +58,14 @@ def summary(r: ReplayResult) -> list[str]:
         f"(+{r.move_to_start_s:.2f} s slow move to the first pose) in {r.wall_s:.2f} s wall, "
         f"{r.cpu_s:.2f} s CPU ({r.speed_x:.1f}x real time)",
     ]
-    arm_rms, arm_max = r.tracking.group("fer_")
-    hand_rms, hand_max = r.tracking.group("right_hand_")
+    arm = set(r.arm_joints)
+    arm_rms, arm_max = r.tracking.group(arm)
+    hand_rms, hand_max = r.tracking.group(n for n in r.tracking.names if n not in arm)
     lines.append(f"tracking error commanded vs measured over {r.tracking.samples} samples: "
                  f"arm worst joint RMS {arm_rms * 1e3:.1f} mrad, max {arm_max * 1e3:.1f} mrad; "
                  f"hand worst joint RMS {hand_rms * 1e3:.1f} mrad, max {hand_max * 1e3:.1f} mrad")
     if r.servo is not None:
-        s_rms, s_max = r.servo.group("fer_")
+        s_rms, s_max = r.servo.group(arm)
         lines.append(f"  of which the joints' own tracking of the 1 kHz setpoints: arm worst RMS "
                      f"{s_rms * 1e3:.2f} mrad, max {s_max * 1e3:.2f} mrad (the rest is the Ruckig limits' lag)")
     for name, rms, mx in zip(r.tracking.names, r.tracking.rms_rad, r.tracking.max_rad, strict=True):

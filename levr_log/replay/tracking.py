@@ -14,9 +14,10 @@ class TrackingError:
     max_rad: np.ndarray
     samples: int
 
-    def group(self, prefix: str) -> tuple[float, float]:
-        """(worst RMS, worst max) over the joints whose name starts with `prefix`."""
-        m = np.array([n.startswith(prefix) for n in self.names])
+    def group(self, names) -> tuple[float, float]:
+        """(worst RMS, worst max) over the named joints (e.g. an embodiment's arm joints)."""
+        wanted = set(names)
+        m = np.array([n in wanted for n in self.names], dtype=bool)
         if not m.any() or not self.samples:
             return 0.0, 0.0
         return float(self.rms_rad[m].max()), float(self.max_rad[m].max())

@@ -1,6 +1,7 @@
 """Joint limits the server enforces and smooths with: position (refuse/clamp) and Ruckig v/a/j.
 
-Defaults: the arm uses the reference server's Ruckig limits (spec/robot-io-protocol.md) — far below
+A sim server takes them from its embodiment (levr_log/embodiment). The Franka and XHand hardware
+backends keep the reference's: the arm uses the reference server's Ruckig limits (spec/robot-io-protocol.md) — far below
 the FER's datasheet, which is what makes teleoperation feel safe — and the FER's position range;
 the hand uses the model's velocities and an acceleration/jerk chosen so a full close (~1.9 rad)
 takes ~0.35 s, like the real XHand. A YAML file overrides any of them (`load_limits`).
@@ -9,15 +10,17 @@ takes ~0.35 s, like the real XHand. A YAML file overrides any of them (`load_lim
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from levr_log.embodiment.limits import JointLimits, OutOfLimits
 from levr_log.errors import UserError
 from levr_log.models import franka, xhand
-from levr_log.robot.protocol import ProtocolError
+
+__all__ = ["JointLimits", "OutOfLimits", "hand_limits", "load_limits", "reference_arm_limits"]
 
 REFERENCE_ARM_V_RAD_S = (1.5, 1.5, 1.8, 1.8, 2.0, 2.0, 2.0)
 REFERENCE_ARM_A_RAD_S2 = (4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0)
@@ -25,39 +28,6 @@ REFERENCE_ARM_J_RAD_S3 = (8.0, 8.0, 8.0, 8.0, 12.0, 12.0, 12.0)
 HAND_A_RAD_S2 = 60.0
 HAND_J_RAD_S3 = 600.0
 MOVE_TO_START_SCALE = 0.1  # MOVE_TO_START runs at 10 % of every limit
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    names: tuple[str, ...]
-    q_min: np.ndarray
-    q_max: np.ndarray
-    v_max: np.ndarray
-    a_max: np.ndarray
-    j_max: np.ndarray
-
-    @property
-    def dof(self) -> int:
-        return len(self.names)
-
-    def scaled(self, s: float) -> JointLimits:
-        return replace(self, v_max=self.v_max * s, a_max=self.a_max * s, j_max=self.j_max * s)
-
-    def check(self, q: np.ndarray, clamp: bool) -> tuple[np.ndarray, tuple[str, ...]]:
-        """Targets inside the position range, or ProtocolError naming the first offender.
-
-        With `clamp`, out-of-range targets are moved to the bound and their joints named instead.
-        """
-        q = np.asarray(q, dtype=float)
-        low, high = q < self.q_min, q > self.q_max
-        if not (low.any() or high.any()):
-            return q, ()
-        if clamp:
-            names = tuple(n for n, bad in zip(self.names, low | high, strict=True) if bad)
-            return np.clip(q, self.q_min, self.q_max), names
-        i = int(np.flatnonzero(low | high)[0])
-        op, bound = ("<", self.q_min[i]) if low[i] else (">", self.q_max[i])
-        raise ProtocolError(f"out of limits: {self.names[i]} = {q[i]:.4f} {op} {bound:.4f}")
 
 
 def reference_arm_limits() -> JointLimits:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from levr_log.embodiment.limits import OutOfLimits
 from levr_log.errors import UserError
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.robot import protocol as P
@@ -216,12 +217,15 @@ class _Connection:
         clamp = self.server.config.clamp
         arm = hand = None
         names: tuple[str, ...] = ()
-        if req.command in ("SET_POSITION", "SET_ALL", "MOVE_TO_START"):
-            arm, n1 = self.loop.arm_limits.check(req.arm(), clamp)
-            names += n1
-        if req.command in ("SET_HAND", "SET_ALL"):
-            hand, n2 = self.loop.hand_limits.check(req.hand(), clamp)
-            names += n2
+        try:
+            if req.command in ("SET_POSITION", "SET_ALL", "MOVE_TO_START"):
+                arm, n1 = self.loop.arm_limits.check(req.arm(), clamp)
+                names += n1
+            if req.command in ("SET_HAND", "SET_ALL"):
+                hand, n2 = self.loop.hand_limits.check(req.hand(), clamp)
+                names += n2
+        except OutOfLimits as e:
+            raise P.ProtocolError(str(e)) from None
         return arm, hand, P.Ok(names)
 
     def _log_command(self, req: P.Request, arm, hand, reply: str, recv_ns: int, source: str) -> None:

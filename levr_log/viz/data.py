@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from levr_log.embodiment import Robot
+from levr_log.embodiment.session import session_embodiment
 from levr_log.log import LoggedMessage, SessionReader, topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from levr_log.viz.geometry import quat_xyzw_to_matrix
 
 STAGES = ("recv", "parsed", "retargeted", "sent")
@@ -102,6 +103,7 @@ class SessionData:
     R_cal: np.ndarray | None = None  # /tf_static base ← vr calibration, if present
     t_cal_m: np.ndarray | None = None
     counts: dict[str, int] = field(default_factory=dict)
+    robot: Robot | None = None  # the session's embodiment (joint order, limits, the model drawn)
 
     @property
     def duration_s(self) -> float:
@@ -128,6 +130,7 @@ def load_session(
             start_ns=min((f.start_ns for f in files if f.message_count), default=0),
             end_ns=max((f.end_ns for f in files if f.message_count), default=0),
             metadata=meta,
+            robot=session_embodiment(files[0]),
         )
         acc = _Accumulator(data)
         for n, m in enumerate(reader.messages()):
@@ -217,7 +220,7 @@ class _Accumulator:
         for group, topic in (("arm", topics.ROBOT_ARM_STATE), ("hand", topics.ROBOT_HAND_STATE)):
             rows = self.rows.pop(topic, [])
             if rows:
-                names = _names_of(rows, 1)
+                names = _names_of(rows, 1, self.data.robot)
                 d.joints[group] = JointSeries(
                     t_ns=np.array([r[0] for r in rows], np.int64), names=names,
                     position=_by_name(rows, 1, 2, names), velocity=_by_name(rows, 1, 3, names),
@@ -226,7 +229,7 @@ class _Accumulator:
         for group, topic in (("arm", topics.ROBOT_ARM_COMMAND), ("hand", topics.ROBOT_HAND_COMMAND)):
             rows = self.rows.pop(topic, [])
             if rows:
-                names = _names_of(rows, 1)
+                names = _names_of(rows, 1, self.data.robot)
                 d.commands[group] = CommandSeries(
                     t_ns=np.array([r[0] for r in rows], np.int64), names=names,
                     position=_by_name(rows, 1, 2, names),
@@ -234,7 +237,7 @@ class _Accumulator:
                     rejected=sum(1 for r in rows if not r[4]),
                 )
         for key in sorted((k for k in self.rows if isinstance(k, tuple)), key=lambda k: (k[0], str(k[1]))):
-            d.retarget.append(_retarget_series(key[0], key[1], self.rows[key]))
+            d.retarget.append(_retarget_series(key[0], key[1], self.rows[key], d.robot))
         for topic in sorted(k for k in self.rows if isinstance(k, str) and k.endswith("/image")):
             rows = self.rows[topic]
             d.cameras[topics.camera_name(topic) or topic] = CameraSeries(
@@ -250,13 +253,13 @@ class _Accumulator:
             d.stats["recorder/queue_depth"] = np.array([q for _, _, q in self.stats_rows], np.int64)
 
 
-def _names_of(rows: list, col: int) -> tuple[str, ...]:
-    """Joint names in the model's order first (so plots read arm 1..7, hand in XHand order)."""
+def _names_of(rows: list, col: int, robot: Robot | None) -> tuple[str, ...]:
+    """Joint names in the embodiment's order first (arm joints, then the end effector's)."""
     seen: dict[str, None] = {}
     for r in rows:
         for n in r[col]:
             seen.setdefault(n, None)
-    order = {n: i for i, n in enumerate((*franka.JOINT_NAMES, *xhand.JOINT_NAMES))}
+    order = {n: i for i, n in enumerate(robot.joint_names if robot is not None else ())}
     return tuple(sorted(seen, key=lambda n: (order.get(n, len(order)), n)))
 
 
@@ -290,9 +293,9 @@ _HAND_METRICS = {
 PINCH_FINGERS = ("index", "middle", "ring", "little")
 
 
-def _retarget_series(topic: str, file: Path, rows: list) -> RetargetSeries:
+def _retarget_series(topic: str, file: Path, rows: list, robot: Robot | None = None) -> RetargetSeries:
     msgs = [m for _, m in rows]
-    names = _names_of([(tuple(m.names),) for m in msgs], 0)
+    names = _names_of([(tuple(m.names),) for m in msgs], 0, robot)
     fields = _ARM_METRICS if topic == topics.RETARGET_ARM else _HAND_METRICS
     metrics = {k: np.array([float(getattr(m, f)) for m in msgs]) for k, f in fields.items()}
     metrics["compute_ms"] = np.array([m.compute_ns / 1e6 for m in msgs])
@@ -307,13 +310,15 @@ def _retarget_series(topic: str, file: Path, rows: list) -> RetargetSeries:
     )
 
 
-def joint_limits(names: Iterable[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(lower rad, upper rad, max velocity rad/s) per name from levr's models; NaN when unknown."""
+def joint_limits(names: Iterable[str], robot: Robot | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower rad, upper rad, max velocity rad/s) per name from the embodiment's URDF limits; NaN
+    when unknown."""
     table: dict[str, tuple[float, float, float]] = {}
-    for i, n in enumerate(franka.JOINT_NAMES):
-        table[n] = (float(franka.Q_MIN_RAD[i]), float(franka.Q_MAX_RAD[i]), float(franka.VEL_MAX_RAD_S[i]))
-    for i, n in enumerate(xhand.JOINT_NAMES):
-        table[n] = (float(xhand.Q_MIN_RAD[i]), float(xhand.Q_MAX_RAD[i]), float(xhand.VELOCITY_RAD_S[i]))
+    if robot is not None:
+        for urdf in (robot.arm_urdf, *([robot.ee_urdf] if robot.ee_urdf else [])):
+            for n, j in urdf.joints.items():
+                if j.kind in ("revolute", "prismatic", "continuous"):
+                    table[n] = (float(j.lower), float(j.upper), float(j.velocity) if j.velocity else np.nan)
     rows = [table.get(n, (np.nan, np.nan, np.nan)) for n in names]
     arr = np.array(rows, float).reshape(-1, 3)
     return arr[:, 0], arr[:, 1], arr[:, 2]

@@ -143,8 +143,8 @@ def latencies(stage_mono_ns: np.ndarray) -> list[Latency]:
     return out
 
 
-def limit_proximity(names: tuple[str, ...], q: np.ndarray) -> LimitProximity:
-    lo, hi, _ = joint_limits(names)
+def limit_proximity(names: tuple[str, ...], q: np.ndarray, robot=None) -> LimitProximity:
+    lo, hi, _ = joint_limits(names, robot)
     span = hi - lo
     with np.errstate(invalid="ignore", divide="ignore"):
         margin = np.minimum(q - lo, hi - q) / span  # (N, J)
@@ -202,7 +202,7 @@ def session_metrics(d: SessionData) -> SessionMetrics:
     for group, js in sorted(d.joints.items()):
         m.state[group] = stream_stats(group, js.t_ns, d.start_ns, d.end_ns)
         m.state_missing[group] = missed_ticks(js.tick[js.tick > 0])
-        m.limits[group] = limit_proximity(js.names, js.position)
+        m.limits[group] = limit_proximity(js.names, js.position, d.robot)
     for group, c in sorted(d.commands.items()):
         for lat in latencies(c.stage_mono_ns):
             lat.stage = f"{group} {lat.stage}"

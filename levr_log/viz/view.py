@@ -26,7 +26,6 @@ import rerun.blueprint as rrb
 from levr_log import ui
 from levr_log.errors import UserError
 from levr_log.log import LoggedMessage, SessionReader, topics
-from levr_log.models import franka, model_path, xhand
 from levr_log.viz import geometry as G
 from levr_log.viz import rerun_robot as R
 from levr_log.viz.data import (
@@ -45,8 +44,6 @@ from levr_log.viz.timeseries import decimate_indices
 TIMELINE = "message_log_time"
 APP_ID = "levr"
 HAND_RGB = {"right": (240, 120, 40), "left": (60, 150, 240)}
-HOME_Q = {**dict(zip(franka.JOINT_NAMES, franka.Q_HOME_RAD, strict=True)),
-          **dict(zip(xhand.JOINT_NAMES, xhand.Q_HOME_RAD, strict=True))}
 _LEVEL = {"ERROR": "ERROR", "FAILURE": "WARN", "TRACKING_LOST": "WARN", "CLIENT_DISCONNECTED": "WARN"}
 
 
@@ -208,7 +205,15 @@ def _command_source(data: SessionData, group: str) -> tuple[np.ndarray, tuple[st
 
 
 def _log_robot(rec: rr.RecordingStream, data: SessionData, pose_hz: float) -> dict[str, int]:
-    urdf = model_path("franka_xhand.urdf")
+    robot = data.robot
+    home = {**dict(zip(robot.arm_joints, robot.home_arm, strict=True)),
+            **dict(zip(robot.ee_joints, robot.home_ee, strict=True))}
+    import tempfile
+
+    tmp = tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False)  # Rerun's loader reads a file
+    with tmp:
+        tmp.write(robot.urdf_text())
+    urdf = Path(tmp.name)
     out: dict[str, int] = {}
     for copy in (R.MEASURED, R.COMMANDED):
         tree = R.log_robot_model(rec, urdf, copy, parent_frame="tf#/base")
@@ -227,8 +232,9 @@ def _log_robot(rec: rr.RecordingStream, data: SessionData, pose_hz: float) -> di
             if R.send_joint_columns(rec, tree, copy, TIMELINE, t_ns[idx], names, q[idx]):
                 driven.update(n for n in names if tree.get_joint_by_name(n) is not None)
                 poses = max(poses, len(idx))
-        R.hold_undriven(rec, tree, copy, driven, HOME_Q)
+        R.hold_undriven(rec, tree, copy, driven, home)
         out[copy.frame_prefix.rstrip("/")] = poses
+    urdf.unlink(missing_ok=True)
     return out
 
 
@@ -257,7 +263,7 @@ def _log_joint_plots(rec: rr.RecordingStream, data: SessionData) -> int:
     n = 0
     t0, t1 = data.start_ns, data.end_ns
     for group, js in data.joints.items():
-        lo, hi, vmax = joint_limits(js.names)
+        lo, hi, vmax = joint_limits(js.names, data.robot)
         for k, name in enumerate(js.names):
             pos = f"plots/{group}/position/{name}"
             n += _scalars(rec, pos, js.t_ns, js.position[:, k], "measured", (40, 160, 90))

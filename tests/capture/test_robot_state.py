@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource, split_address
+from levr_log.embodiment import load_embodiment
 from levr_log.errors import UserError
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from tests.capture.helpers import Proc, free_port, robot_server
+
+ROBOT = load_embodiment("franka_xhand")
 
 
 class Sink:
@@ -34,7 +36,7 @@ class Sink:
 def test_stream_is_logged_tick_by_tick():
     sink = Sink()
     with robot_server() as address:
-        src = RobotStateSource(RobotStateConfig(address), sink).start()
+        src = RobotStateSource(RobotStateConfig(address, arm_names=ROBOT.arm_joints, hand_names=ROBOT.ee_joints), sink).start()
         time.sleep(2.0)
         src.stop()
     arm = sink.of(topics.ROBOT_ARM_STATE)
@@ -47,7 +49,7 @@ def test_stream_is_logged_tick_by_tick():
     missed = src.counters().get("robot/missed_samples", 0)
     assert len(ticks) + missed == ticks[-1] - ticks[0] + 1 and missed < len(ticks) / 100
     m, log_mono, pub_mono = arm[-1]
-    assert list(m.names) == list(franka.JOINT_NAMES) and m.group == "arm" and m.effort_unit == "Nm"
+    assert list(m.names) == list(ROBOT.arm_joints) and m.group == "arm" and m.effort_unit == "Nm"
     assert len(m.position) == len(m.velocity) == len(m.effort) == 7 and len(m.ee_pose) == 16
     T = np.array(m.ee_pose).reshape(4, 4, order="F")
     assert np.allclose(T[3], [0, 0, 0, 1]) and np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4)
@@ -57,7 +59,7 @@ def test_stream_is_logged_tick_by_tick():
     # Hand state at the XHand's 100 Hz: one for every 10 arm samples.
     assert abs(len(hand) - len(arm) / 10) <= 2
     h = hand[0][0]
-    assert list(h.names) == list(xhand.JOINT_NAMES) and len(h.position) == 12 and h.group == "hand"
+    assert list(h.names) == list(ROBOT.ee_joints) and len(h.position) == 12 and h.group == "hand"
     hd = np.diff([m.device_time_ns for m, _, _ in hand])
     assert np.allclose(hd, 10_000_000, atol=1_000_000)
     events = [m for m, _, _ in sink.of(topics.SESSION_EVENTS)]

@@ -73,10 +73,14 @@ def test_rendered_video_and_replay_log(tmp_path, quest_session):
         counts = {t: sum(1 for _ in rd.messages([t])) for t in rd.topics}
         meta = rd.files[0].metadata()["levr.session"]
     assert meta["kind"] == "replay" and meta["replay_of"].endswith("session.retarget.mcap")
-    for cam in ("overhead", "third_person", "wrist"):
-        assert counts[topics.camera_image(cam)] == expected
-        assert counts[topics.camera_calibration(cam)] == 1
-    assert counts[topics.ROBOT_ARM_STATE] == playback_ms + 1  # 1 kHz, both ends
+    # The log keeps the whole scene every tick; its frames are drawn from it (`levr render`), and
+    # are the same frames as the video's: one per 1/30 s of the replay's (simulated) timeline.
+    assert not any(t.startswith("/camera/") for t in counts)
+    assert counts[topics.SIM_STATE] == counts[topics.ROBOT_ARM_STATE] == playback_ms + 1  # 1 kHz, both ends
+    from levr_log.render import render_session
+
+    frames = render_session(log, None, tmp_path / "replay.cameras.mcap").frames
+    assert frames == {"overhead": expected, "third_person": expected, "wrist": expected}
     assert counts[topics.ROBOT_ARM_COMMAND] == counts[topics.RETARGET_ARM] == 140
     assert topics.ROBOT_DESCRIPTION in counts
 

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from levr_log.errors import UserError
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models import franka, xhand
 from levr_log.robot import protocol as P
 from levr_log.robot.client import RobotClient, RobotError
 from levr_log.robot.protocol import StreamSample
@@ -45,6 +44,9 @@ class RobotStateConfig:
     # A sim server's whole scene state (`/sim/state`) at this rate (0: not logged); what `levr
     # render` draws camera frames from. Every tick by default, so every frame is a logged state.
     sim_rate_hz: float = 0.0
+    # The joint names of the robot's groups, in the server's order (the embodiment's).
+    arm_names: tuple[str, ...] = ()
+    hand_names: tuple[str, ...] = ()
 
 
 def split_address(address: str, default_port: int = 5000) -> tuple[str, int]:
@@ -306,7 +308,7 @@ class RobotStateSource:
             if missed > 0:
                 self._count("robot/missed_samples", missed)  # the server skipped them: we read too slowly
         self._last_tick = s.tick
-        arm = pb.JointState(group="arm", names=franka.JOINT_NAMES, position=s.q.tolist(), velocity=s.dq.tolist(),
+        arm = pb.JointState(group="arm", names=self._names("arm", s.q.size), position=s.q.tolist(), velocity=s.dq.tolist(),
                             effort=s.tau.tolist(), effort_unit="Nm",
                             ee_pose=s.T_base_ee.ravel(order="F").tolist(), device_time_ns=s.t_ns, tick=s.tick)
         self._emit(topics.ROBOT_ARM_STATE, arm, recv_mono, acquired)
@@ -318,8 +320,7 @@ class RobotStateSource:
             return
         self._last_hand_t = s.t_ns
         n = s.hand_q.size
-        names = xhand.JOINT_NAMES if n == len(xhand.JOINT_NAMES) else tuple(f"hand_joint_{i}" for i in range(n))
-        hand = pb.JointState(group="hand", names=names, position=s.hand_q.tolist(), velocity=s.hand_dq.tolist(),
+        hand = pb.JointState(group="hand", names=self._names("hand", n), position=s.hand_q.tolist(), velocity=s.hand_dq.tolist(),
                              effort=s.hand_effort.tolist(),
                              effort_unit=_HAND_EFFORT_UNIT.get(info.backend if info else "", ""),
                              device_time_ns=s.t_ns, tick=s.tick)
@@ -328,3 +329,8 @@ class RobotStateSource:
 
     def _event(self, kind: int, text: str) -> None:
         self._emit(topics.SESSION_EVENTS, pb.SessionEvent(kind=kind, text=text, source="robot"), time.monotonic_ns())
+
+    def _names(self, group: str, n: int) -> tuple[str, ...]:
+        """The embodiment's joint names for a group of `n` values (generic names if they disagree)."""
+        names = self.config.arm_names if group == "arm" else self.config.hand_names
+        return tuple(names) if len(names) == n else tuple(f"{group}_joint_{i}" for i in range(n))

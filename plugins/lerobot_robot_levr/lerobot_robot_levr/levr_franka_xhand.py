@@ -22,7 +22,8 @@ from lerobot.robots import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from lerobot_robot_levr.config_levr_franka_xhand import LevrFrankaXHandConfig
-from levr_log.export.presets import LEFRANX, PRESETS
+from levr_log.embodiment import load_embodiment
+from levr_log.export.presets import LEFRANX, preset
 from levr_log.robot.client import RobotClient, RobotError
 
 log = logging.getLogger(__name__)
@@ -45,7 +46,7 @@ class LevrFrankaXHand(Robot):
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
         self._last_sent: dict[str, float] | None = None
         self.refused = 0
-        self.state_names = PRESETS[config.state].state_names
+        self.state_names = preset(config.state, load_embodiment("franka_xhand")).state_names
 
     # -- features -------------------------------------------------------------------------------
     @cached_property

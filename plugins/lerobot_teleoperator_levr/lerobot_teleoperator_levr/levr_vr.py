@@ -33,12 +33,13 @@ from lerobot_teleoperator_levr.config_levr_vr import LevrVRConfig
 from levr_log.capture.quest import QuestServer, QuestServerConfig
 from levr_log.capture.recorder import Recorder
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource, split_address
+from levr_log.embodiment import load_embodiment
+from levr_log.embodiment.session import record as embodiment_record
 from levr_log.export.presets import LEFRANX
 from levr_log.live.teleop import Teleop
 from levr_log.log import SessionClock
-from levr_log.log.metadata import SESSION_METADATA, session_metadata
+from levr_log.log.metadata import EMBODIMENT_METADATA, SESSION_METADATA, session_metadata
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.models.paths import model_path
 from levr_log.retarget import RetargetPipeline, load_params
 from levr_log.robot.client import RobotClient, RobotError
 
@@ -46,23 +47,24 @@ log = logging.getLogger(__name__)
 
 ACTION_NAMES = LEFRANX.action_names
 _EPISODE = re.compile(r"^Recording episode (\d+)$")
-ROBOT_URDF = "franka_xhand.urdf"
 
 
 class _Segment:
     """One raw MCAP file and the pipeline that feeds it; remembers the latest targets."""
 
-    def __init__(self, path: Path, clock: SessionClock, params, client: RobotClient, label: str) -> None:
+    def __init__(self, path: Path, clock: SessionClock, params, client: RobotClient, label: str, robot) -> None:
         self.path = path
+        emb_meta, emb_files = embodiment_record(robot)
         meta = {SESSION_METADATA: session_metadata(start_wall_ns=clock.wall_origin_ns, kind="lerobot_teleop",
-                                                   extra={"segment": label, "params_hash": params.hash})}
-        urdf = model_path(ROBOT_URDF).read_text()
+                                                   extra={"segment": label, "params_hash": params.hash}),
+                EMBODIMENT_METADATA: emb_meta}
+        urdf = robot.urdf_text()
         self.recorder = Recorder(path, clock=clock, metadata=meta,
-                                 attachments={ROBOT_URDF: urdf.encode(), "params.yaml": params.to_yaml().encode()})
+                                 attachments={**emb_files, "params.yaml": params.to_yaml().encode()})
         self.recorder.start()
         self.recorder.write_robot_description(urdf)
         self.recorder.event(pb.SessionEvent.SESSION_START, text=f"lerobot teleop: {label}")
-        self.teleop = Teleop(RetargetPipeline(params), client, send=False)
+        self.teleop = Teleop(RetargetPipeline(params, robot), client, send=False)
         self.teleop.capture = SimpleNamespace(recorder=self.recorder)  # all Teleop needs of a Capture
 
     def targets(self) -> np.ndarray | None:
@@ -94,6 +96,7 @@ class LevrVR(Teleoperator):
     def __init__(self, config: LevrVRConfig) -> None:
         super().__init__(config)
         self.config = config
+        self.robot = load_embodiment("franka_xhand")
         self.params = load_params(config.params)
         self.client: RobotClient | None = None
         self.quest: QuestServer | None = None
@@ -152,7 +155,8 @@ class LevrVR(Teleoperator):
                                       pinky_shifted=cfg.pinky_shifted)
         try:
             if cfg.record_robot_state:
-                self.state = RobotStateSource(RobotStateConfig(cfg.robot), self._emit).connect()
+                self.state = RobotStateSource(RobotStateConfig(cfg.robot, arm_names=self.robot.arm_joints,
+                                                               hand_names=self.robot.ee_joints), self._emit).connect()
             self.quest = QuestServer(quest_cfg, self._emit).bind()
         except BaseException:
             self._close_all("connect failed")
@@ -190,7 +194,7 @@ class LevrVR(Teleoperator):
     def _open_segment(self, label: str) -> None:
         """Finish the current file and start the next one (under the lock: no packet is lost)."""
         path = _free(self.folder / f"{label}.mcap")
-        seg = _Segment(path, self.clock, self.params, self.client, label)
+        seg = _Segment(path, self.clock, self.params, self.client, label, self.robot)
         with self._lock:
             old, self._seg = self._seg, seg
             if old is not None and old.targets() is not None:

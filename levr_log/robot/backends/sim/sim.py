@@ -1,4 +1,5 @@
-"""MuJoCo backend: the orange-cube scene (`urdf/scene.xml`) stepped one 1 ms period per tick.
+"""MuJoCo backend: an embodiment's orange-cube scene (levr_log/embodiment/sim.py; the Franka + XHand's
+is the authored `urdf/scene.xml`) stepped one 1 ms period per tick.
 
 Deterministic: the same commands give the same states, whatever the wall clock (pacing is the
 control loop's business). The servos get velocity feed-forward — MuJoCo's position actuator
@@ -16,13 +17,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from levr_log.embodiment import DEFAULT, JointLimits, Robot, load_embodiment
+from levr_log.embodiment.sim import scene_xml
 from levr_log.errors import UserError
-from levr_log.models import franka, xhand
-from levr_log.models.paths import model_path
 from levr_log.robot.backends.base import Backend, BackendConfig, Reading, register_backend
-from levr_log.robot.limits import JointLimits, hand_limits, reference_arm_limits
 
-FLANGE_BODY = franka.FLANGE_LINK
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
@@ -35,37 +34,45 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
 @dataclass(frozen=True)
 class SimConfig(BackendConfig):
     name = "sim"
-    scene: str = ""  # MJCF path; empty: the embedded scene (levr_log.models.paths)
+    scene: str = ""  # MJCF path; empty: the embodiment's scene
     keyframe: str = "home"  # initial state
     q_arm_start: tuple[float, ...] = ()  # overrides the keyframe's arm joints (rad)
+    embodiment: str = DEFAULT  # a built-in name or a YAML file
 
 
 @register_backend(SimConfig)
 class SimBackend(Backend):
     simulated = True
 
-    def __init__(self, config: SimConfig | None = None) -> None:
+    def __init__(self, config: SimConfig | None = None, robot: Robot | None = None) -> None:
         self.config = config or SimConfig()
-        path = Path(self.config.scene) if self.config.scene else model_path("scene.xml")
+        self.robot = robot if robot is not None else load_embodiment(self.config.embodiment)
+        where = self.config.scene or f"the {self.robot.name} scene"
         try:
-            self._xml = path.read_text(encoding="utf-8")
+            self._xml = Path(self.config.scene).read_text(encoding="utf-8") if self.config.scene else scene_xml(self.robot)
             self.model = mujoco.MjModel.from_xml_string(self._xml)
         except (ValueError, OSError, UnicodeDecodeError) as e:
-            raise UserError(f"{path}: MuJoCo cannot load the scene ({str(e).splitlines()[0]})") from None
+            raise UserError(f"{where}: MuJoCo cannot load the scene ({str(e).splitlines()[0]})") from None
         self.data = mujoco.MjData(self.model)
         self.rate_hz = 1.0 / self.model.opt.timestep
         m = self.model
-        self._arm_qadr = np.array([m.joint(n).qposadr[0] for n in franka.JOINT_NAMES])
-        self._arm_dadr = np.array([m.joint(n).dofadr[0] for n in franka.JOINT_NAMES])
-        self._hand_qadr = np.array([m.joint(n).qposadr[0] for n in xhand.JOINT_NAMES])
-        self._hand_dadr = np.array([m.joint(n).dofadr[0] for n in xhand.JOINT_NAMES])
-        self._arm_act = np.array([m.actuator(n).id for n in franka.JOINT_NAMES])
-        self._hand_act = np.array([m.actuator(n).id for n in xhand.JOINT_NAMES])
+        arm, hand = self.robot.arm_joints, self.robot.ee_joints
+        try:
+            self._arm_qadr = np.array([m.joint(n).qposadr[0] for n in arm], dtype=int)
+            self._arm_dadr = np.array([m.joint(n).dofadr[0] for n in arm], dtype=int)
+            self._hand_qadr = np.array([m.joint(n).qposadr[0] for n in hand], dtype=int)
+            self._hand_dadr = np.array([m.joint(n).dofadr[0] for n in hand], dtype=int)
+            self._arm_act = np.array([m.actuator(n).id for n in arm], dtype=int)
+            self._hand_act = np.array([m.actuator(n).id for n in hand], dtype=int)
+        except KeyError as e:
+            raise UserError(f"{where}: has no joint or actuator {e} of embodiment {self.robot.name}") from None
         kp = m.actuator_gainprm[:, 0]
         kv = -m.actuator_biasprm[:, 2]
         self._ff_arm = kv[self._arm_act] / kp[self._arm_act]
         self._ff_hand = kv[self._hand_act] / kp[self._hand_act]
-        self._flange = m.body(FLANGE_BODY).id
+        self._flange = m.body(self.robot.spec.arm.flange_link).id
+        base = self.robot.spec.arm.base_link
+        self._base = m.body(base).id if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, base) >= 0 else 0
         self._t0_ns = 0
         # Contiguous addresses (the generated scene's order) index as slices: a view, not a gather.
         self._arm_qadr, self._arm_dadr, self._hand_qadr, self._hand_dadr, self._arm_act, self._hand_act = (
@@ -74,13 +81,14 @@ class SimBackend(Backend):
 
     @property
     def hand_dof(self) -> int:
-        return len(xhand.JOINT_NAMES)
+        return self.robot.ee_dof
+
+    @property
+    def arm_dof(self) -> int:
+        return self.robot.arm_dof
 
     def limits(self) -> tuple[JointLimits, JointLimits]:
-        m = self.model
-        arm = reference_arm_limits()
-        rng = m.actuator_ctrlrange[self._hand_act]
-        return arm, hand_limits(rng[:, 0], rng[:, 1])
+        return self.robot.arm_limits, self.robot.ee_limits
 
     def start(self) -> Reading:
         m, d = self.model, self.data
@@ -115,6 +123,11 @@ class SimBackend(Backend):
         T[:3, :3] = d.xmat[self._flange].reshape(3, 3)
         T[:3, 3] = d.xpos[self._flange]
         T[3] = _BOTTOM_ROW
+        if self._base:  # the arm's base is not the world (a URDF rooted in another link)
+            B = np.eye(4)
+            B[:3, :3] = d.xmat[self._base].reshape(3, 3)
+            B[:3, 3] = d.xpos[self._base]
+            T = np.linalg.solve(B, T)
         return Reading(
             q=d.qpos[self._arm_qadr].copy(), dq=d.qvel[self._arm_dadr].copy(),
             tau=d.actuator_force[self._arm_act].copy(), T_base_ee=T,
