@@ -170,6 +170,7 @@ def replay(
     cameras: Annotated[str, typer.Option(help="Cameras to render, comma-separated.")] = "overhead,third_person,wrist",
     log: Annotated[Path | None, typer.Option(help="Log the replay itself (joint state, commands, cameras) as a session.")] = None,
     yes: Annotated[bool, typer.Option("--yes", help="Do not ask before moving a real robot.")] = False,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot to replay on (default: the one the actions are for; a different one is refused).")] = None,
 ) -> None:
     """Play a session's (re-)retargeted actions with their original timing into MuJoCo or to a robot,
     after a slow move to the first pose, and report the tracking error per joint.
@@ -183,7 +184,7 @@ def replay(
     with progress() as bar:
         task = bar.add_task("replaying", total=None)
         r = run_replay(session, retargeted=retargeted, to=to, host=host, port=port, secret=secret, speed=speed,
-                       render=render, cameras=cameras, log=log, yes=yes, ask=typer.confirm,
+                       render=render, cameras=cameras, log=log, yes=yes, ask=typer.confirm, embodiment=embodiment,
                        progress=lambda done, total: bar.update(task, completed=done, total=total))
     for line in summary(r):
         console.print(line, soft_wrap=True)
@@ -203,6 +204,7 @@ def teleop(
     udp_port: Annotated[int, typer.Option(help="Quest UDP port (-1: none).")] = 9000,
     bind: Annotated[str, typer.Option(help="Address the Quest receiver listens on.")] = "127.0.0.1",
     key_clutch: Annotated[bool, typer.Option(help="Space/c toggles the clutch when stdin is a terminal.")] = True,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot: a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
 ) -> None:
     """Live teleoperation: Quest hand tracking → the retargeting pipeline → the robot, at the tracking rate,
     recording everything (raw lines, hands, retarget outputs, commands with stage timestamps, robot state, cameras).
@@ -214,7 +216,7 @@ def teleop(
     from levr_log.live import TeleopConfig, ready_line, run_teleop, summary_lines
     from levr_log.ui import console
 
-    cfg = TeleopConfig(out=out, robot=robot, params=params, secret=secret, task=task, cameras=camera or [],
+    cfg = TeleopConfig(out=out, robot=robot, params=params, embodiment=embodiment, secret=secret, task=task, cameras=camera or [],
                        sim_cameras=sim_cameras, duration_s=duration, key_clutch=key_clutch,
                        quest=QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=None if udp_port < 0 else udp_port))
 
@@ -239,6 +241,7 @@ def capture(
     adb_reverse: Annotated[bool, typer.Option("--adb-reverse", help="Run `adb reverse tcp:PORT tcp:PORT` for a USB-connected headset.")] = False,
     pinky_shifted: Annotated[bool | None, typer.Option("--pinky-shifted/--no-pinky-shifted", help="Override the little-finger layout (default: from the app dialect).")] = None,
     image_codec: Annotated[str, typer.Option(help="Lossless frame storage: raw (RawImage + zstd, least CPU) or png.")] = "raw",
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot recorded: a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
 ) -> None:
     """Record a session: every Quest line (both app dialects, TCP and UDP), cameras and robot state, losslessly.
 
@@ -246,11 +249,12 @@ def capture(
     """
     from levr_log.capture.session import capture_config, run_capture
     from levr_log.capture.status import LiveStatus, print_ready, print_summary
+    from levr_log.embodiment import DEFAULT, load_embodiment
     from levr_log.log import graceful_signals
 
     cfg = capture_config(out=out, task=task, cameras=camera, sim_cameras=sim_cameras, robot=robot, duration_s=duration,
                          tcp_port=tcp_port, udp_port=udp_port, bind=bind, adb=adb_reverse, pinky_shifted=pinky_shifted,
-                         image_codec=image_codec)
+                         image_codec=image_codec, embodiment=load_embodiment(embodiment or DEFAULT))
     with graceful_signals(), LiveStatus() as live:
         summary = run_capture(cfg, on_ready=print_ready, on_status=live.update)
     print_summary(summary)
@@ -295,18 +299,22 @@ def sim_quest(
 @app.command()
 def retarget(
     sessions: Annotated[list[Path], typer.Argument(help="Session MCAP files to (re-)retarget.")],
-    params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set: xhand_franka (default), xhand_franka_smooth.")] = None,
+    params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set (xhand_franka, xhand_franka_smooth, default, so101). Default: the embodiment's own set.")] = None,
     compare: Annotated[tuple[str, str] | None, typer.Option(help="Two parameter sets (files or shipped names): run both, print their metrics side by side.")] = None,
     out: Annotated[Path | None, typer.Option(help="Directory for the derived files (default: next to each session).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sessions retargeted in parallel (processes).")] = 1,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="Retarget onto this robot: a built-in (see `levr embodiments`) or a YAML file. Default: the session's own.")] = None,
 ) -> None:
     """Re-run arm IK and hand retargeting on recorded sessions, writing <session>.retarget.mcap each
     (outputs + parameters + their hash + the source's sha256; same inputs → same bytes), then a
-    per-session and overall quality summary.
+    per-session and overall quality summary. With --embodiment, onto another robot:
+    <session>.retarget.<embodiment>.mcap.
 
     Example: levr retarget sessions/*.mcap --params my_xhand.yaml --out derived/ --workers 2
     Example: levr retarget session.mcap --compare xhand_franka xhand_franka_smooth
+    Example: levr retarget session.mcap --embodiment ur5_allegro
     """
+    from levr_log.embodiment import load_embodiment
     from levr_log.retarget import load_params, retarget_many
     from levr_log.retarget.report import compare_table, paths_line, summary_table
     from levr_log.retarget.session import plan
@@ -314,8 +322,9 @@ def retarget(
 
     if params is not None and compare is not None:
         raise UserError("use either --params or --compare, not both")
-    sets = [load_params(p) for p in compare] if compare else [load_params(params or "xhand_franka")]
-    jobs, total = plan(sessions, sets, out)
+    sets = [load_params(p) for p in compare] if compare else ([load_params(params)] if params else None)
+    robot = load_embodiment(embodiment) if embodiment else None
+    jobs, total = plan(sessions, sets, out, robot)
     with progress() as bar:
         task = bar.add_task("retargeting", total=total)
         results = retarget_many(jobs, workers, progress=lambda n: bar.advance(task, n))
@@ -406,6 +415,52 @@ def export(
         raise UserError("no session files were given (only --push-to-hub works without them)")
     if push_to_hub:
         console.print(f"pushed to {push(root, repo_id, private=private)}")
+
+embodiments_app = typer.Typer(
+    help="The robots levr can retarget, simulate and export for, and a check for your own embodiment file.",
+    invoke_without_command=True, no_args_is_help=False,
+)
+app.add_typer(embodiments_app, name="embodiments")
+
+
+@embodiments_app.callback()
+def embodiments(ctx: typer.Context) -> None:
+    """List the built-in embodiments (any command's --embodiment takes one of these names or a YAML file).
+
+    Example: levr embodiments
+    Example: levr embodiments check my_robot.yaml
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from levr_log.embodiment import builtin_names, load_embodiment
+    from levr_log.ui import print_embodiments
+
+    print_embodiments([load_embodiment(n) for n in builtin_names()])
+
+
+@embodiments_app.command("check")
+def embodiments_check(
+    embodiment: Annotated[str, typer.Argument(help="A built-in's name or an embodiment YAML file.")],
+    params: Annotated[str | None, typer.Option(help="Retargeting parameters to check the IK with (default: the embodiment's).")] = None,
+    samples: Annotated[int, typer.Option(min=10, max=10_000, help="Random joint vectors / poses per check.")] = 100,
+) -> None:
+    """Check an embodiment before recording with it: limits, Pinocchio vs MuJoCo kinematics, reach,
+    IK round trips and tracking, the end effector's targets, the sim scene holding home.
+
+    Exits 1 if any check fails.
+    Example: levr embodiments check ur5_allegro
+    Example: levr embodiments check ./my_arm.yaml --samples 300
+    """
+    from levr_log.embodiment import load_embodiment
+    from levr_log.retarget import load_params
+    from levr_log.retarget.check import check_embodiment
+    from levr_log.ui import print_check
+
+    robot = load_embodiment(embodiment)
+    rep = check_embodiment(robot, load_params(params) if params else None, samples=samples)
+    print_check(rep)
+    if not rep.ok:
+        raise typer.Exit(1)
 
 
 def main() -> None:

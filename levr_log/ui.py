@@ -67,3 +67,23 @@ def print_file_info(info: FileInfo) -> None:
         console.print(f"  metadata [cyan]{name}[/cyan]: {shown}")
     if info.attachments:
         console.print(f"  attachments: {', '.join(info.attachments)}")
+
+
+def print_embodiments(robots) -> None:
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("name", "arm", "IK", "end effector", "backends", "description"):
+        table.add_column(col)
+    for r in robots:
+        ee = f"{r.ee_kind} ({r.ee_dof})" if r.ee_dof else r.ee_kind
+        table.add_row(r.name, f"{r.arm_dof} joints", r.spec.arm.ik.type, ee, ", ".join(r.spec.backends), r.spec.description)
+    console.print(table)
+    console.print("Use one with --embodiment NAME, or write your own YAML (docs/embodiments.md) and "
+                  "`levr embodiments check FILE`.")
+
+
+def print_check(report) -> None:
+    for item in report.items:
+        mark = "[green]ok  [/green]" if item.ok else "[red]FAIL[/red]"
+        console.print(f"{mark} {item.name:<13} {item.detail}")
+    n_bad = sum(not i.ok for i in report.items)
+    console.print(f"{report.robot}: " + ("every check passed" if not n_bad else f"{n_bad} of {len(report.items)} checks failed"))
