@@ -25,7 +25,8 @@ PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr
 # The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name).
 $(STAMP): pyproject.toml $(addsuffix /pyproject.toml,$(PLUGINS)) | $(PY)
 	@echo "==> [2/3] installing levr, LeRobot (with a CUDA build of PyTorch: ~6.6 GB) and levr's LeRobot plugins into $(VENV); the first time this takes a few minutes"
-	$(PY) -m pip install --quiet --progress-bar off -e '.[dev]' $(addprefix -e ,$(PLUGINS))
+	@set -o pipefail; $(PY) -m pip install --quiet --progress-bar off -e '.[dev]' $(addprefix -e ,$(PLUGINS)) 2>&1 \
+	  | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 	@touch $@
 	@echo "==> [2/3] installed"
 
