@@ -1,9 +1,15 @@
 import os
 
 import pytest
+from hypothesis import settings
 
 # MuJoCo picks its GL backend when first imported; headless machines need EGL.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# Hypothesis fails an example that takes over 200 ms by default: a timing test in disguise, which
+# a busy machine fails. The examples' results are what the property tests assert, not their speed.
+settings.register_profile("levr", deadline=None)
+settings.load_profile("levr")
 
 
 @pytest.fixture
