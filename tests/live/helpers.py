@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from levr_log.capture.quest.server import QuestServerConfig
 from levr_log.capture.sim_quest.stream import DIALECTS, SimQuestConfig, stream_motion
 from levr_log.live import TeleopConfig, run_teleop
 from levr_log.log import SessionReader
+from tests.fixtures.wait import wait_until
 
 
 @dataclass
@@ -22,12 +22,35 @@ class LiveRun:
     out: Path
 
 
+def taken(teleop) -> int:
+    """Tracking frames of the retargeted hand that teleop has been through (each is offered to the
+    robot or failed to retarget)."""
+    c = dict(teleop.counters)  # one C call: the teleop threads may add a key meanwhile
+    return c.get("offered", 0) + c.get("failed/retarget", 0)
+
+
+def settled(teleop) -> bool:
+    """Every frame offered to the robot was sent, superseded by a newer one, or failed."""
+    c = dict(teleop.counters)
+    return (c.get("sent", 0) + c.get("superseded", 0) + c.get("not_sent/closing", 0) + c.get("failed/robot", 0)
+            + c.get("failed/invalid target", 0)) >= c.get("offered", 0)
+
+
+def after_frame(teleop, k: int) -> None:
+    """Wait until teleop has taken frame `k` (from `on_update(k, teleop)`, which runs once frame k is
+    sent and before frame k+1 is): what the operator does then affects frame k+1 on, exactly, however
+    late a busy machine retargets."""
+    assert wait_until(lambda: taken(teleop) >= k + 1), f"teleop did not take frame {k}"
+
+
 def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str = "hts",
-             during=None, duration_s: float | None = None, sim_cameras: bool = False,
-             stop_when_streamed: bool = False) -> LiveRun:
-    """Teleop for the stand-in Quest's `motion` streamed for `seconds`; `during(teleop)` runs alongside.
-    `stop_when_streamed`: stop teleop half a second after the last frame (as an operator would),
-    however long the machine took to stream them, instead of after a fixed duration."""
+             during=None, on_update=None, duration_s: float | None = None, sim_cameras: bool = False,
+             stop_when_streamed: bool = True) -> LiveRun:
+    """Teleop for the stand-in Quest's `motion` streamed for `seconds`; `during(teleop)` runs alongside,
+    `on_update(k, teleop)` on the stand-in's thread after it sent frame k (see `after_frame`).
+    `stop_when_streamed`: stop teleop once it has taken and settled every frame streamed (as an
+    operator would stop after the motion), however long the machine took, so the counts are exact;
+    otherwise after `duration_s` (by default the stream's length plus some slack)."""
     ready = threading.Event()
     box: dict = {}
 
@@ -36,7 +59,8 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
         ready.set()
 
     cfg = TeleopConfig(out=out, robot=f"127.0.0.1:{robot_port}", key_clutch=False, sim_cameras=sim_cameras,
-                       duration_s=duration_s or seconds + 4.0,  # slack for a busy machine
+                       # A backstop only when stopping on the stream: the helper stops it.
+                       duration_s=duration_s or seconds + (600.0 if stop_when_streamed else 4.0),
                        quest=QuestServerConfig(tcp_port=0, udp_port=None))
 
     def target():
@@ -57,22 +81,38 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
     hands = ("right",) if dialect == "legacy" else ("right", "left")
     def stream():
         try:
-            stream_motion(SimQuestConfig(port=port, dialect=DIALECTS[dialect], hands=hands), motion, seconds)
+            box["report"] = stream_motion(SimQuestConfig(port=port, dialect=DIALECTS[dialect], hands=hands), motion,
+                                          seconds, on_update=(lambda k: on_update(k, teleop)) if on_update else None)
         except BaseException as e:  # noqa: BLE001 — re-raised in the test thread
             box["error"] = e
 
     streamer = threading.Thread(target=stream, daemon=True)
     streamer.start()
-    if during:
-        during(teleop)
-    streamer.join(seconds + 30)
-    if stop_when_streamed:
-        time.sleep(0.5)
-        cap.config.duration_s = 0.0  # the capture's wait loop stops at its next look
-    th.join(seconds + 60)
+    try:
+        if during:
+            during(teleop)
+        streamer.join(seconds + 120)
+        if stop_when_streamed and "report" in box:
+            frames = box["report"].packets["right"]  # the retargeted hand's frames, one per update
+            wait_until(lambda: taken(teleop) >= frames and settled(teleop), 60)  # the test's asserts say what is missing
+    finally:
+        if stop_when_streamed:
+            cap.config.duration_s = 0.0  # the capture's wait loop stops at its next look
+    th.join(seconds + 120)
     if "error" in box:
         raise box["error"]
     return LiveRun(box["summary"], teleop, out)
+
+
+def assert_accounted(counters: dict, frames: int) -> None:
+    """Every retargeted frame went to the robot, or is counted as not sent, and why."""
+    c = counters
+    assert c["offered"] == frames - c.get("failed/retarget", 0)
+    assert c["sent"] + c.get("superseded", 0) + c.get("not_sent/closing", 0) + c.get("failed/robot", 0) \
+        == c["offered"]
+    # How many a busy machine superseded (the robot still busy with the previous one) is its speed;
+    # that commands went out and the newest was not dropped on closing is not.
+    assert c["sent"] > 0 and c.get("not_sent/closing", 0) == 0
 
 
 def read(path: Path, topic: str) -> list:
@@ -84,4 +124,4 @@ def positions(path: Path, topic: str) -> np.ndarray:
     return np.array([list(m.position) for _, m in read(path, topic)])
 
 
-__all__ = ["LiveRun", "positions", "read", "run_live"]
+__all__ = ["LiveRun", "after_frame", "assert_accounted", "positions", "read", "run_live", "settled", "taken"]

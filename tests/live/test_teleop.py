@@ -3,9 +3,9 @@ of the recording reproduces the actions sent live, clutch and re-anchoring inclu
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -17,7 +17,8 @@ from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget import load_params, retarget_session
 from levr_log.robot import build_server
 from tests.fixtures.net import free_port
-from tests.live.helpers import positions, read, run_live
+from tests.fixtures.wait import last_stats, peek, wait_until
+from tests.live.helpers import after_frame, assert_accounted, positions, read, run_live
 
 LEVR = [sys.executable, "-m", "levr_log.cli"]
 EV = pb.SessionEvent
@@ -43,9 +44,10 @@ def assert_offline_equals_live(session, tmp_path) -> None:
     assert_commands_are_outputs(session, derived)
 
 
-def assert_commands_are_outputs(session, derived) -> None:
+def assert_commands_are_outputs(session, derived, *, last_sent: bool = True) -> None:
     """Every command sent is, bit for bit, the offline output of the frame it was made from (a
-    command superseded by a newer frame before the robot took it is simply not among them)."""
+    command superseded by a newer frame before the robot took it is simply not among them);
+    `last_sent`: the last frame's output was sent too (teleop stopped once every frame settled)."""
     frames = read(session, topics.VR_RIGHT_HAND)
     offset = frames[0][0] - frames[0][1].recv_mono_ns  # the session clock: log = mono + offset
     for cmd_topic, out_topic in ((topics.ROBOT_ARM_COMMAND, topics.RETARGET_ARM),
@@ -55,18 +57,13 @@ def assert_commands_are_outputs(session, derived) -> None:
         for t, m in read(derived, out_topic):
             outputs.setdefault(t, []).append(list(m.position))
         cmds = [m for _, m in read(session, cmd_topic)]
-        assert len(cmds) > 0.9 * sum(len(v) for v in outputs.values())
+        # How many were superseded depends on the machine's speed; that the newest is always sent
+        # does not (run_live stops once every frame is settled).
+        assert len(cmds) > 0
         for c in cmds:
             assert list(c.position) in outputs[c.recv_mono_ns + offset]
-
-
-def assert_accounted(counters: dict, frames: int) -> None:
-    """Every retargeted frame went to the robot, or is counted as not sent, and why."""
-    c = counters
-    assert c["offered"] == frames - c.get("failed/retarget", 0)
-    assert c["sent"] + c.get("superseded", 0) + c.get("not_sent/closing", 0) + c.get("failed/robot", 0) \
-        == c["offered"]
-    assert c["sent"] > 0.9 * frames
+        last_t = max(outputs)
+        assert not last_sent or cmds[-1].recv_mono_ns + offset == last_t and list(cmds[-1].position) == outputs[last_t][-1]
 
 
 @pytest.mark.slow
@@ -78,13 +75,18 @@ def test_live_end_to_end_through_the_clis(tmp_path):
     teleop = None
     try:
         assert "levr serve-robot" in server.stdout.readline()
+        # --duration is a backstop: it is stopped below, as an operator would, once it is done.
         teleop = subprocess.Popen([*LEVR, "teleop", "--out", str(session), "--robot", f"127.0.0.1:{robot_port}",
-                                   "--tcp-port", str(quest_port), "--udp-port", "-1", "--duration", "9"],
+                                   "--tcp-port", str(quest_port), "--udp-port", "-1", "--duration", "300"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert "levr teleop: recording to" in teleop.stdout.readline()
         quest = subprocess.run([*LEVR, "sim-quest", "--port", str(quest_port), "--duration", "4"],
-                               capture_output=True, text=True, timeout=60)
+                               capture_output=True, text=True, timeout=120)
         assert quest.returncode == 0, quest.stderr
+        # Stopped once every frame is recorded, retargeted and settled (sent or superseded), however
+        # long a busy machine took: the counts below are then exact.
+        assert wait_until(lambda: teleop_done(session, 280), 60, every_s=0.5), "teleop did not take every frame"
+        teleop.send_signal(signal.SIGTERM)
         out, err = teleop.communicate(timeout=60)
         assert teleop.returncode == 0, err
     finally:
@@ -102,9 +104,16 @@ def test_live_end_to_end_through_the_clis(tmp_path):
     assert counts[topics.VR_RAW] == 4 * 280 and counts[topics.VR_RIGHT_HAND] == counts[topics.VR_LEFT_HAND] == 280
     assert counts[topics.RETARGET_ARM] == 280  # every frame retargeted live ...
     # ... and commanded, unless the robot was still busy with the previous one (then superseded).
-    assert 250 <= counts[topics.ROBOT_ARM_COMMAND] == counts[topics.ROBOT_HAND_COMMAND] <= 280
-    assert counts[topics.ROBOT_ARM_STATE] > 6000  # ~1 kHz over the recording
+    stats = last_stats(session)
+    assert 0 < counts[topics.ROBOT_ARM_COMMAND] == counts[topics.ROBOT_HAND_COMMAND] == stats["teleop/sent"] <= 280
+    assert_accounted({k.removeprefix("teleop/"): v for k, v in stats.items() if k.startswith("teleop/")}, 280)
+    # The 1 kHz robot state over the whole recording: every tick in the file or counted as missed.
+    states = read(session, topics.ROBOT_ARM_STATE)
+    ticks = [m.tick for _, m in states]
+    assert len(states) + stats.get("robot/missed_samples", 0) == ticks[-1] - ticks[0] + 1
     cmds = [m for _, m in read(session, topics.ROBOT_ARM_COMMAND)]
+    t_cmd = [t for t, _ in read(session, topics.ROBOT_ARM_COMMAND)]
+    assert states[0][0] < t_cmd[0] and states[-1][0] > t_cmd[-1]
     assert all(0 < c.recv_mono_ns <= c.parsed_mono_ns <= c.retargeted_mono_ns <= c.sent_mono_ns for c in cmds)
     assert all(c.reply == "OK" and c.source == "teleop" for c in cmds)
     assert [c.sequence for c in cmds] == list(range(len(cmds)))
@@ -124,6 +133,15 @@ def test_live_end_to_end_through_the_clis(tmp_path):
     assert_commands_are_outputs(session, derived)
 
 
+def teleop_done(session, frames: int) -> bool:
+    """A `levr teleop` process has recorded and retargeted `frames` frames and settled each (its
+    counters are in the recording's /capture/stats, once a second)."""
+    copy = peek(session)
+    c = {k.removeprefix("teleop/"): v for k, v in last_stats(copy.output).items() if k.startswith("teleop/")}
+    return (copy.per_topic[topics.RETARGET_ARM] >= frames and c.get("offered", 0) >= frames
+            and c.get("sent", 0) + c.get("superseded", 0) + c.get("failed/robot", 0) >= c["offered"])
+
+
 def clutch_motion() -> Motion:
     """Reach forward, clutch (left fist, legacy) while the hand returns, release, reach again."""
     re = H.RELAXED
@@ -133,15 +151,25 @@ def clutch_motion() -> Motion:
     return Motion(k, clutch=[(1.1, 1.9)], pinky_shifted=True)
 
 
-def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, sim_server):
-    def press_key(teleop):
-        time.sleep(2.4)
-        teleop.set_key_clutch(True)
-        time.sleep(0.3)
-        teleop.set_key_clutch(False)
+def key_between(down: int, up: int):
+    """The operator's key, by the stand-in Quest's frame index: down after frame `down` was taken,
+    up after frame `up` (held for frames down+1 .. up, however late a busy machine runs)."""
+    def on_update(k, teleop):
+        if k in (down, up):
+            after_frame(teleop, k)
+            teleop.set_key_clutch(k == down)
+    return on_update
 
+
+def fist_frames(motion: Motion, frames: int) -> int:
+    """Frames the stand-in streams with the left fist closed (frame k shows the motion at k / 70 s)."""
+    return sum(motion.frame(k * (1 / 70), "left").left_fist == "closed" for k in range(frames))
+
+
+def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, sim_server):
+    down, up = 168, 189  # the key at 2.4-2.7 s of the motion, after the fist (1.1-1.9 s)
     run = run_live(tmp_path / "clutch.mcap", sim_server.port, clutch_motion(), seconds=3.5, dialect="legacy",
-                   during=press_key)
+                   on_update=key_between(down, up))
     events = [(t, m) for t, m in read(run.out, topics.SESSION_EVENTS)
               if m.kind in (EV.ANCHOR, EV.CLUTCH_ENGAGED, EV.CLUTCH_RELEASED)]
     kinds = [(m.kind, m.text) for _, m in events]
@@ -151,7 +179,8 @@ def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, s
         (EV.CLUTCH_ENGAGED, "key"), (EV.CLUTCH_RELEASED, "key"), (EV.ANCHOR, "clutch released (key)"),
     ]
     holds = [m.hold for _, m in read(run.out, topics.RETARGET_ARM)]
-    assert holds.count(pb.HOLD_CLUTCH) > 60  # ~0.8 s of fist + ~0.3 s of key at 70 Hz
+    assert len(holds) == 245  # 3.5 s at 70 Hz
+    assert holds.count(pb.HOLD_CLUTCH) == fist_frames(clutch_motion(), 245) + (up - down)  # ~0.8 s of fist + 0.3 s of key
     # Re-anchoring uses the measured arm: each ANCHOR carries 7 joint positions of the sim arm.
     assert all(len(m.values) == 7 for _, m in events if m.kind == EV.ANCHOR)
     assert_offline_equals_live(run.out, tmp_path)
@@ -165,20 +194,23 @@ def test_live_orange_cube_replays_offline_identically(tmp_path, sim_server):
 
 def test_robot_going_away_holds_and_keeps_recording(tmp_path):
     server = build_server("sim", port=0).start()
+    at_loss = {}
 
     def kill_robot(teleop):
-        time.sleep(1.0)
+        # Once commands are going out (not after a number of seconds: a busy machine starts slower).
+        assert wait_until(lambda: teleop.counters["sent"] >= 20)
         server.close()
+        at_loss.update(teleop.counters)
 
     run = run_live(tmp_path / "lost.mcap", server.port, orange_cube(), seconds=2.5, during=kill_robot)
     c = run.summary.counters
-    assert c["sent"] > 40 and c["failed/robot"] > 60  # frames after the loss were not sent ...
-    # ... without slowing the recording: tracking frames keep their 70 Hz spacing in the log.
-    t = np.array([t for t, _ in read(run.out, topics.VR_RIGHT_HAND)]) / 1e9
-    assert np.diff(t).max() < 0.1
+    assert_accounted(c, 175)
+    assert c["sent"] >= 20 and c["failed/robot"] > 0
+    assert c["sent"] <= at_loss["sent"] + 1  # frames after the loss were not sent (one may have been in flight) ...
     errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
     assert any(e.startswith("robot: ") for e in errors)
-    # ... and the recording still holds every tracking frame, retargeted.
+    # ... and the recording still holds every tracking frame, retargeted (their spacing in the log
+    # is not checked: on a busy machine this process, the stand-in Quest included, stalls at times).
     assert len(read(run.out, topics.VR_RIGHT_HAND)) == len(read(run.out, topics.RETARGET_ARM)) == 175
     sent = positions(run.out, topics.ROBOT_ARM_COMMAND)
     assert not (sent == 0).all(axis=1).any()  # never an all-zero command
@@ -218,14 +250,9 @@ def test_teleop_without_a_robot_is_one_sentence(tmp_path):
 
 def test_fist_released_while_the_key_holds_keeps_the_clutch(tmp_path, sim_server):
     """Fist and key are one clutch: opening the fist while the key is still down moves nothing."""
-    def hold_key(teleop):
-        time.sleep(0.5)
-        teleop.set_key_clutch(True)  # well before the fist (1.1–1.9 s) and released well after it
-        time.sleep(2.1)
-        teleop.set_key_clutch(False)
-
+    down, up = 35, 182  # the key at 0.5-2.6 s: well before the fist (1.1-1.9 s) and released well after it
     run = run_live(tmp_path / "overlap.mcap", sim_server.port, clutch_motion(), seconds=3.5, dialect="legacy",
-                   during=hold_key)
+                   on_update=key_between(down, up))
     kinds = [(m.kind, m.text) for _, m in read(run.out, topics.SESSION_EVENTS)
              if m.kind in (EV.ANCHOR, EV.CLUTCH_ENGAGED, EV.CLUTCH_RELEASED)]
     assert kinds == [(EV.ANCHOR, "teleop start"), (EV.CLUTCH_ENGAGED, "key"), (EV.CLUTCH_RELEASED, "key"),
@@ -233,5 +260,5 @@ def test_fist_released_while_the_key_holds_keeps_the_clutch(tmp_path, sim_server
     holds = [m.hold for _, m in read(run.out, topics.RETARGET_ARM)]
     first, last = holds.index(pb.HOLD_CLUTCH), len(holds) - 1 - holds[::-1].index(pb.HOLD_CLUTCH)
     assert all(h == pb.HOLD_CLUTCH for h in holds[first:last + 1])  # one unbroken clutch
-    assert last - first > 100  # ~2.1 s at 70 Hz
+    assert last - first + 1 == holds.count(pb.HOLD_CLUTCH) == up - down  # the key's frames, 2.1 s at 70 Hz
     assert_offline_equals_live(run.out, tmp_path)
