@@ -14,16 +14,7 @@ import pytest
 from levr_log.models import franka, xhand
 from levr_log.robot import InvalidTarget, RobotClient, RobotError, RobotRefused
 from tests.fixtures.net import free_port
-
-
-def wait_until(pred, timeout_s: float = 5.0, every_s: float = 0.01) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(every_s)
-    return pred()
-
+from tests.fixtures.wait import wait_until
 
 # -- reference mode ------------------------------------------------------------------------------
 
@@ -41,7 +32,9 @@ def test_reference_mode_uses_only_reference_commands(reference):
     with RobotClient(port=reference.port) as c:
         target = np.array(franka.Q_HOME_RAD) + 0.05
         assert c.set_all(target, np.zeros(12)).clamped == ()  # hand dropped: the server has none
-        assert wait_until(lambda: np.allclose(c.get_state().q, target, atol=1e-4))
+        # Re-sent at 30 Hz, as teleop does: the stand-in's 0.5 s watchdog holds a silent client.
+        assert wait_until(lambda: np.allclose(c.get_state().q, target, atol=1e-4), every_s=1 / 30,
+                          each=lambda: c.set_all(target, np.zeros(12)))
         with pytest.raises(RobotError, match="reference mode"):
             c.set_hand(np.zeros(12))
         np.testing.assert_allclose(c.limits().arm_max, franka.Q_MAX_RAD)
@@ -136,9 +129,10 @@ def test_set_all_moves_arm_and_hand(sim_server):
         arm = np.array(franka.Q_HOME_RAD) + 0.05
         hand = np.array(xhand.Q_HOME_RAD)
         hand[6] = 1.0  # close the middle finger
-        for _ in range(60):  # stream for 2 s at 30 Hz, as teleop does
-            c.set_all(arm, hand)
-            time.sleep(1 / 30)
+        # Streamed at 30 Hz, as teleop does, until both arrived (a sim behind real time takes longer).
+        assert wait_until(lambda: (np.allclose(c.get_state().q, arm, atol=2e-3)
+                                   and abs(c.get_hand_state().q[6] - 1.0) < 0.05),
+                          every_s=1 / 30, each=lambda: c.set_all(arm, hand))
         np.testing.assert_allclose(c.get_state().q, arm, atol=2e-3)
         assert abs(c.get_hand_state().q[6] - 1.0) < 0.05
 
@@ -163,8 +157,9 @@ def test_client_against_the_cli_server(tmp_path):
         with RobotClient(port=port) as c:
             assert c.mode == "extended"
             q = c.get_state().q
-            c.set_arm(q + 0.02)
-            assert wait_until(lambda: np.allclose(c.get_state().q, q + 0.02, atol=1e-3))
+            # Re-sent at 30 Hz, as teleop does: a sim behind real time must not meet the 0.5 s watchdog.
+            assert wait_until(lambda: np.allclose(c.get_state().q, q + 0.02, atol=1e-3), every_s=1 / 30,
+                              each=lambda: c.set_arm(q + 0.02))
     finally:
         proc.terminate()
         out, err = proc.communicate(timeout=20)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -11,20 +12,22 @@ from levr_log.log import SessionReader, topics
 from levr_log.models import franka, xhand
 from levr_log.robot import RobotClient, build_server
 from levr_log.robot.limits import load_limits, reference_arm_limits
+from tests.fixtures.wait import wait_until
 
 DT = 1e-3
 
 
 def derivatives(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Finite differences of one sample per tick (the log has them all: the tests check it dropped none)."""
     v = np.diff(q, axis=0) / DT
     a = np.diff(v, axis=0) / DT
     return v, a, np.diff(a, axis=0) / DT
 
 
-def drive(port: int, seconds: float, seed: int = 0) -> None:
+def drive(server, seconds: float, seed: int = 0) -> None:
     """A demanding operator: jumpy arm and hand targets at 30 Hz, then a vanished client."""
     rng = np.random.default_rng(seed)
-    c = RobotClient(port=port)
+    c = RobotClient(port=server.port)
     lim = c.limits()
     # Arm raised so that no target brings the hand near the table or cube (flange z ≥ 0.54 m):
     # contacts would make the servo response depend on timing.
@@ -35,7 +38,7 @@ def drive(port: int, seconds: float, seed: int = 0) -> None:
         c.set_all(arm, hand)
         time.sleep(1 / 30)
     c._conn.sock.close()  # disconnect mid-motion: the controlled stop is checked too
-    time.sleep(1.6)
+    assert wait_until(server.loop.at_rest)  # however long the sim takes to get there
 
 
 def read_log(path):
@@ -54,14 +57,14 @@ def test_setpoints_and_motion_stay_within_limits(tmp_path):
     log = tmp_path / "state.mcap"
     server = build_server("sim", port=0, log_path=str(log)).start()
     try:
-        drive(server.port, 4.0)
+        drive(server, 4.0)
     finally:
         server.close()
     data, meta = read_log(log)
     arm = reference_arm_limits()
     assert meta["arm_max_jerk"] == "8,8,8,8,12,12,12"  # the log says which limits were in force
     ticks, q_sp, dq_sp = data[topics.ROBOT_ARM_SETPOINT]
-    assert (np.diff(ticks) == 1).all()  # every 1 kHz sample is in the log
+    assert server.log.dropped == 0 and (np.diff(ticks) == 1).all()  # every 1 kHz sample is in the log
     v, a, j = derivatives(q_sp)
     # The commanded signal: within every limit (finite differences of a sampled Ruckig trajectory).
     assert (np.abs(dq_sp) <= arm.v_max * (1 + 1e-9)).all()
@@ -92,17 +95,24 @@ def test_configured_limits_are_the_ones_kept(tmp_path):
     cfg = tmp_path / "limits.yaml"
     cfg.write_text("arm:\n  max_velocity: 0.5\n  max_acceleration: [2, 2, 2, 2, 3, 3, 3]\n  max_jerk: 20\n")
     log = tmp_path / "state.mcap"
-    server = build_server("sim", port=0, log_path=str(log), limits_path=str(cfg), realtime=True).start()
+    # As fast as the machine allows: what is checked is the logged setpoints, over simulated time.
+    server = build_server("sim", port=0, log_path=str(log), limits_path=str(cfg), realtime=False).start()
+    server.loop.watchdog_s = math.inf  # one target, then silence: a busy machine may take over 0.5 s
+    target = np.array(franka.Q_HOME_RAD) + 0.4
     try:
         c = RobotClient(port=server.port)
-        c.set_arm(np.array(franka.Q_HOME_RAD) + 0.4)
-        time.sleep(1.5)
+        c.set_arm(target)
+        # The whole motion, to rest at the target (the watchdog's 0.5 s of host time is many
+        # seconds of this sim's time).
+        assert wait_until(lambda: np.allclose(server.loop.arm.q, target) and server.loop.at_rest())
         c.close()
     finally:
         server.close()
     data, meta = read_log(log)
     assert meta["arm_max_velocity"] == "0.5,0.5,0.5,0.5,0.5,0.5,0.5"
-    v, a, j = derivatives(data[topics.ROBOT_ARM_SETPOINT][1])
+    ticks, q_sp, _ = data[topics.ROBOT_ARM_SETPOINT]
+    assert server.log.dropped == 0 and (np.diff(ticks) == 1).all()  # one setpoint per tick, none lost
+    v, a, j = derivatives(q_sp)
     assert np.abs(v).max() <= 0.5 * (1 + 1e-6) and np.abs(v).max() > 0.45
     assert (np.abs(a) <= np.array([2, 2, 2, 2, 3, 3, 3]) * (1 + 1e-6)).all()
     assert np.abs(j).max() <= 20 * (1 + 1e-4)
