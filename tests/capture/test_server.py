@@ -17,6 +17,7 @@ from levr_log.capture.quest.protocol import format_head_line, format_landmarks_l
 from levr_log.errors import UserError
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
+from tests.fixtures.wait import wait_until
 
 Q = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -250,7 +251,9 @@ def test_tracking_lost_and_restored_events(server):
     srv, sink = server
     s = socket.create_connection(srv.tcp_address)
     s.sendall(b"\n".join(packet("right", 0)) + b"\n")
-    time.sleep(0.6)  # silence longer than the 0.3 s timeout
+    # Silence longer than the 0.3 s timeout: until the receiver says so (not a fixed sleep, which a
+    # busy machine's receiver may not have noticed yet).
+    assert wait_until(lambda: any(e.kind == pb.SessionEvent.TRACKING_LOST for e in sink.of(topics.SESSION_EVENTS)), 10)
     s.sendall(b"\n".join(packet("right", 1)) + b"\n")
     s.close()
     sink.wait(topics.VR_RIGHT_HAND, 2)

@@ -19,6 +19,7 @@ from levr_log.log import SessionReader, topics
 from levr_log.log.pb import levr_pb2 as pb
 from tests.capture.helpers import free_port
 from tests.fixtures.sessions import build_session
+from tests.fixtures.wait import wait_until
 
 
 class Sink:
@@ -40,10 +41,8 @@ def receive(config_kwargs, fn):
     srv = QuestServer(QuestServerConfig(tcp_port=0, udp_port=0), sink).start()
     try:
         report = fn(srv)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and len(sink.of(topics.VR_RAW)) < report.lines:
-            time.sleep(0.02)
-        time.sleep(0.1)
+        wait_until(lambda: len(sink.of(topics.VR_RAW)) >= report.lines, every_s=0.02)  # the asserts say if not
+        time.sleep(0.1)  # nothing more arrives (a duplicate would show)
     finally:
         srv.stop()
     return sink, srv, report
@@ -109,8 +108,12 @@ def test_hts_gives_up_when_the_receiver_goes_away():
     """The app has no auto-reconnect: after a failed send it returns to its menu."""
     sink = Sink()
     srv = QuestServer(QuestServerConfig(tcp_port=0, udp_port=None), sink).start()
-    threading.Timer(0.3, srv.stop).start()
-    rep = stream_motion(SimQuestConfig(port=srv.tcp_address[1], rate_hz=100), orange_cube(), 5.0)
+
+    def go_away(k):  # after 30 updates, not 0.3 s (a busy machine may not have connected by then)
+        if k == 30:
+            srv.stop()
+
+    rep = stream_motion(SimQuestConfig(port=srv.tcp_address[1], rate_hz=100), orange_cube(), 5.0, on_update=go_away)
     assert rep.stopped_because.startswith("the receiver closed the connection")
     assert rep.packets["right"] < 400
 
@@ -120,7 +123,8 @@ def _record(path, fn):
     srv = QuestServer(QuestServerConfig(tcp_port=0, udp_port=0), rec.put).start()
     try:
         rep = fn(srv)
-        time.sleep(0.3)
+        # Every line sent has reached the file's writer (not a fixed wait: a busy machine is slower).
+        wait_until(lambda: rec.written.get(topics.VR_RAW, 0) >= rep.lines, every_s=0.02)
     finally:
         srv.stop()
         rec.close()

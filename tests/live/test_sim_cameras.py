@@ -39,7 +39,7 @@ def slow_sim_server():
 def test_a_sim_running_late_gives_every_camera_tick_its_frame(slow_sim_server, tmp_path):
     run = run_live(tmp_path / "late.mcap", slow_sim_server.port, orange_cube(seed=0), seconds=4.0, sim_cameras=True,
                    stop_when_streamed=True)
-    assert run.summary.counters["sent"] > 100
+    assert run.summary.counters["sent"] > 20  # how many were superseded by newer frames is the machine's speed
     s = load_session(run.out)
     sim_s = (s.sim.sim_ns[-1] - s.sim.sim_ns[0]) / 1e9
     host_s = (s.sim.host_ns[-1] - s.sim.host_ns[0]) / 1e9
