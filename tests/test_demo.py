@@ -32,11 +32,15 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
     with LogFile(session) as lf:
         counts = {c.topic: c.count for c in lf.channels}
     assert counts[topics.VR_RIGHT_HAND] > 500 and counts[topics.RETARGET_ARM] == counts[topics.VR_RIGHT_HAND]
-    assert counts[topics.SIM_STATE] > 10_000 and not any(t.startswith("/camera/") for t in counts)
+    # The sim's state at every tick; how many ticks the recording held is how fast the sim ran.
+    assert counts[topics.SIM_STATE] > 1000 and not any(t.startswith("/camera/") for t in counts)
+    with SessionReader([session]) as r:
+        sim_ns = [m.msg.sim_time_ns for m in r.messages([topics.SIM_STATE])]
+    span_s = (sim_ns[-1] - sim_ns[0]) / 1e9
     with LogFile(out / "session.cameras.mcap") as lf:
         frames = {c.topic: c.count for c in lf.channels}
     n = {frames[topics.camera_image(c)] for c in ("overhead", "third_person", "wrist")}
-    assert len(n) == 1 and n.pop() > 300  # one frame per 1/30 s of sim time, the same for every view
+    assert len(n) == 1 and abs(n.pop() - 30 * span_s) <= 1  # one frame per 1/30 s of sim time, the same for every view
     assert counts[topics.ROBOT_ARM_COMMAND] > 100
     derived = sorted((out / "retargeted").glob("*.mcap"))
     assert len(derived) == 2

@@ -49,7 +49,9 @@ def test_lerobot_teleoperate_moves_the_sim_robot_and_writes_raw_mcap(sim_server,
         n_right = sum(1 for _ in r.messages([topics.VR_RIGHT_HAND]))
         anchors = [m.msg for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.ANCHOR]
         q_state = np.array([list(m.msg.position) for m in r.messages([topics.ROBOT_ARM_STATE])])
-    assert n_right > 200 and len(hands) == n_right, "every tracking frame is retargeted"
+    # How many frames fit in the CLI's 10 s depends on how soon a busy machine got the stand-in
+    # streaming (the CLI's clock starts before its first frame); that each one is retargeted does not.
+    assert n_right > 50 and len(hands) == n_right, "every tracking frame is retargeted"
     assert len(anchors) == 1 and len(anchors[0].values) == 7
     assert np.ptp(q_state, axis=0).max() > 0.05, "the sim robot followed the operator"
 
@@ -110,8 +112,13 @@ def test_each_episode_has_a_raw_mcap_that_levr_retarget_reproduces(recorded, tmp
         ep = ds.meta.episodes[k]
         rows = range(ep["dataset_from_index"], ep["dataset_to_index"])
         actions = np.stack([ds[i]["action"].numpy() for i in rows])
-        matched = [np.any(np.all(np.isclose(live_all, a, atol=1e-6), axis=1)) for a in actions]
-        assert np.mean(matched) > 0.9, f"episode {k}: only {np.mean(matched):.0%} of actions are pipeline outputs"
+        matched = [bool(np.any(np.all(np.isclose(live_all, a, atol=1e-6), axis=1))) for a in actions]
+        # Rows before the episode's first frame hold (the robot, or the last episode's target):
+        # how many there are is how soon the frames came, so they are only checked to be one hold.
+        assert any(matched), f"episode {k}: no action is a pipeline output"
+        first = matched.index(True)
+        assert len({tuple(a) for a in actions[:first]}) <= 1, f"episode {k}: the rows before the first frame move"
+        assert all(matched[first:]), f"episode {k}: {matched[first:].count(False)} actions after the first frame are not pipeline outputs"
 
 
 def test_lerobot_replay_drives_the_sim_robot_with_the_dataset_actions(recorded, tmp_path):

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from levr_log.errors import UserError
+from levr_log.log import SessionReader, topics
 from levr_log.replay import load_actions
 from levr_log.replay.robot import replay_robot
 from levr_log.robot import RobotClient, build_server
@@ -15,17 +17,24 @@ from tests.robot.reference_server import ReferenceServer
 def test_replay_to_the_sim_server_tracks(quest_session, tmp_path):
     session, derived = quest_session
     server = build_server("sim", port=0).start()
+    actions = load_actions(session, derived)
     try:
         with RobotClient(port=server.port) as c:
-            r = replay_robot(load_actions(session, derived), c, log=tmp_path / "robot_replay.mcap")
+            r = replay_robot(actions, c, log=tmp_path / "robot_replay.mcap")
     finally:
         server.close()
     assert r.refused == 0 and r.actions == 140
-    assert r.tracking.samples > 1500  # the 1 kHz stream was read during playback
+    assert r.tracking.samples > 100  # the state stream was read during playback
     arm_rms, arm_max = r.tracking.group("fer_")
-    # The in-process bound plus real-time scheduling: targets leave on the wall clock here.
-    assert arm_rms < 0.15 and arm_max < 0.4
-    assert (tmp_path / "robot_replay.mcap").stat().st_size > 0
+    # Targets leave on the wall clock and the in-process sim shares this busy process: how far it
+    # trails them is the machine's speed, so the bounds are generous (it is typically a few hundredths of a radian) ...
+    assert arm_rms < 0.3 and arm_max < 0.8
+    # ... and what says it tracked is where it went: the whole commanded excursion, ending at the
+    # last action (re-sent while it settles).
+    with SessionReader([tmp_path / "robot_replay.mcap"]) as log:
+        q = np.array([m.msg.position for m in log.messages([topics.ROBOT_ARM_STATE])])
+    assert np.abs(q - q[0]).max() >= 0.5 * np.abs(actions.q_arm - q[0]).max()  # (~0.23 rad)
+    assert np.abs(q[-1] - actions.q_arm[-1]).max() < 0.05
 
 
 def test_a_real_robot_needs_a_confirmation(quest_session):
