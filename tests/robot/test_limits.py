@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -25,18 +24,22 @@ def derivatives(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def drive(server, seconds: float, seed: int = 0) -> None:
-    """A demanding operator: jumpy arm and hand targets at 30 Hz, then a vanished client."""
+    """A demanding operator: jumpy arm and hand targets at 30 Hz of simulated time, then a vanished
+    client. Paced by the loop's ticks, not the wall clock: a sim behind real time on a busy machine
+    would otherwise get its targets faster, and never build up the accelerations checked."""
     rng = np.random.default_rng(seed)
     c = RobotClient(port=server.port)
     lim = c.limits()
     # Arm raised so that no target brings the hand near the table or cube (flange z ≥ 0.54 m):
     # contacts would make the servo response depend on timing.
     centre = np.array(franka.Q_HOME_RAD) + np.array([0.0, -0.5, 0.0, 0.5, 0.0, -0.4, 0.0])
+    tick0 = server.loop.tick
     for k in range(int(seconds * 30)):
         arm = np.clip(centre + rng.uniform(-0.6, 0.6, 7) * (k // 15 % 2 * 2 - 1), lim.arm_min, lim.arm_max)
         hand = rng.uniform(lim.hand_min, lim.hand_max)
         c.set_all(arm, hand)
-        time.sleep(1 / 30)
+        due = tick0 + round((k + 1) * 1000 / 30)
+        assert wait_until(lambda due=due: server.loop.tick >= due, every_s=0.002)
     c._conn.sock.close()  # disconnect mid-motion: the controlled stop is checked too
     assert wait_until(server.loop.at_rest)  # however long the sim takes to get there
 

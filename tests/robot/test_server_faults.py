@@ -236,7 +236,12 @@ def test_slow_stream_reader_never_blocks_the_loop(sim_server):
     c = Raw(sim_server.port)
     assert c.ask("SUBSCRIBE 1000") == "OK"
     loop = sim_server.loop
-    stream = next(sink.__self__ for sink in loop.sinks if isinstance(getattr(sink, "__self__", None), _Stream))
+
+    def streams():  # the server replies OK, then sets the stream up
+        return [sink.__self__ for sink in loop.sinks if isinstance(getattr(sink, "__self__", None), _Stream)]
+
+    assert wait_until(streams, 10)
+    (stream,) = streams()
     assert wait_until(stream.q.full)  # read nothing: the socket buffers and the 1 s queue fill up ...
     t1 = loop.tick
     # ... and stay full. A loop that blocked on the socket would never tick again; this one goes on
