@@ -17,6 +17,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    rich_markup_mode=None,  # help texts are plain: NAME=VIEW[@WxH][:FPS] must not be read as markup
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
@@ -417,7 +418,8 @@ def export(
         console.print(f"pushed to {push(root, repo_id, private=private)}")
 
 embodiments_app = typer.Typer(
-    help="The robots levr can retarget, simulate and export for, and a check for your own embodiment file.",
+    help="The robots levr can retarget, simulate and export for, and a check for your own embodiment file.\n\n"
+         "Example: levr embodiments\n\nExample: levr embodiments check my_robot.yaml",
     invoke_without_command=True, no_args_is_help=False,
 )
 app.add_typer(embodiments_app, name="embodiments")

@@ -92,6 +92,10 @@ class Robot:
         return self.spec.hash
 
     @property
+    def action_hash(self) -> str:
+        return self.spec.action_hash
+
+    @property
     def arm_joints(self) -> tuple[str, ...]:
         return self.arm.joints
 

@@ -13,7 +13,8 @@ from levr_log.log.metadata import EMBODIMENT_ATTACHMENT, EMBODIMENT_METADATA
 
 def record(robot: Robot) -> tuple[dict[str, str], dict[str, bytes]]:
     """(metadata record, attachments) that say which robot a session was recorded with."""
-    meta = {"name": robot.name, "hash": robot.hash, "source": robot.source, "robot_type": robot.spec.robot_type,
+    meta = {"name": robot.name, "hash": robot.hash, "action_hash": robot.action_hash, "source": robot.source,
+            "robot_type": robot.spec.robot_type,
             "arm_joints": ",".join(robot.arm_joints), "ee_joints": ",".join(robot.ee_joints),
             "end_effector": robot.ee_kind}
     return meta, {EMBODIMENT_ATTACHMENT: robot.to_yaml().encode(), f"{robot.name}.urdf": robot.urdf_text().encode()}

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import re
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -34,7 +35,7 @@ CUBE_MASS_KG = 0.07
 TABLE_Y_M = (-0.6, 0.6)
 TABLE_THICKNESS_M = 0.04
 TABLE_HEIGHT_M = 0.75
-BIN_INNER_M, BIN_WALL_M, BIN_HEIGHT_M = 0.16, 0.01, 0.08
+BIN_INNER_M, BIN_WALL_M = 0.16, 0.01
 _PRIMITIVE_R_M = 0.025
 
 
@@ -82,6 +83,61 @@ def _urdf_for_mujoco(robot: Robot) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def read_stl(path: str) -> np.ndarray | None:
+    """The triangles [m, 3, 3] of a binary STL (metres as written); None for ASCII STL."""
+    raw = Path(path).read_bytes()
+    if len(raw) < 84:
+        return None
+    n = int(np.frombuffer(raw, np.uint32, 1, 80)[0])
+    if len(raw) != 84 + 50 * n:
+        return None  # ASCII (or damaged): MuJoCo reads it itself
+    rec = np.frombuffer(raw, np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]), n, 84)
+    return rec["v"].astype(np.float64)
+
+
+def decimate(tri: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering: the corners of triangles [m, 3, 3] merged on a grid coarse enough for
+    `max_faces`, degenerate and repeated faces dropped → (vertices, faces). Deterministic; shapes
+    stay recognisable at camera resolution."""
+    v = tri.reshape(-1, 3)
+    lo = v.min(axis=0)
+    cell = (float(np.ptp(v, axis=0).max()) or 1.0) / 400
+    while True:
+        k = np.floor((v - lo) / cell).astype(np.int64)
+        key = (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]  # < 2²¹ cells a side: one int per cell
+        _, cluster = np.unique(key, return_inverse=True)
+        g = cluster.reshape(-1, 3)
+        g = g[(g[:, 0] != g[:, 1]) & (g[:, 1] != g[:, 2]) & (g[:, 0] != g[:, 2])]
+        g = np.unique(g, axis=0)
+        if len(g) <= max_faces:
+            break
+        cell *= 1.5
+    n = int(cluster.max()) + 1
+    centers = np.zeros((n, 3))
+    np.add.at(centers, cluster, v)
+    centers /= np.bincount(cluster, minlength=n)[:, None]
+    used, faces = np.unique(g, return_inverse=True)
+    return centers[used], faces.reshape(-1, 3)
+
+
+MAX_MESH_FACES = 1000  # per mesh: a vendor's CAD export can have 100k+, and offscreen rendering pays per face
+
+
+def _lighten_meshes(spec: mujoco.MjSpec) -> None:
+    """Meshes heavier than MAX_MESH_FACES are decimated and inlined (the scene text stays
+    self-contained): SO-101's 320k faces rendered at 62 ms a 320×240 view."""
+    for mesh in spec.meshes:
+        if not mesh.file.lower().endswith(".stl") or not _exists(mesh.file):
+            continue
+        tri = read_stl(mesh.file)
+        if tri is None or len(tri) <= MAX_MESH_FACES:
+            continue
+        v, f = decimate(tri, MAX_MESH_FACES)
+        mesh.file = ""
+        mesh.uservert = v.ravel().tolist()
+        mesh.userface = f.ravel().astype(int).tolist()
+
+
 def _exists(path: str) -> bool:
     from pathlib import Path
 
@@ -114,6 +170,10 @@ def _build_scene(robot: Robot) -> str:
         spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(robot))
     except (ValueError, mujoco.FatalError) as e:
         raise UrdfError(f"{robot.name}: MuJoCo cannot import its URDF ({str(e).splitlines()[0][:160]})") from None
+    _lighten_meshes(spec)
+    # The URDF import keeps one geom per link shape (collision) and would delete every material and
+    # texture at compile time, the scene's floor and sky with them.
+    spec.compiler.discardvisual = False
     sim = robot.spec.sim
     spec.compiler.balanceinertia = True  # vendor inertias are not always physical
     spec.modelname = f"levr_{robot.name}"
@@ -124,6 +184,7 @@ def _build_scene(robot: Robot) -> str:
     spec.visual.global_.offwidth = 2 * CAMERA_W
     spec.visual.global_.offheight = 2 * CAMERA_H
     spec.visual.quality.offsamples = 0
+    spec.visual.quality.shadowsize = 2048  # as the authored scene: 4096 doubles the cost of a 320×240 view
     spec.visual.quality.numslices = 12
     spec.visual.quality.numstacks = 8
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
@@ -258,7 +319,7 @@ def _add_scene(spec: mujoco.MjSpec, robot: Robot) -> None:
     bx, by = sim.bin_xy_m
     binb = w.add_body()
     binb.name, binb.pos = "bin", [bx, by, 0.0]
-    a, t, h = BIN_INNER_M / 2, BIN_WALL_M, BIN_HEIGHT_M
+    a, t, h = BIN_INNER_M / 2, BIN_WALL_M, sim.bin_height_m
     blue = [0.1, 0.3, 0.85, 1]
     _box(binb, "bin_floor", (-a - t, -a - t, 0.0), (a + t, a + t, t), blue)
     _box(binb, "bin_wall_px", (a, -a - t, t), (a + t, a + t, h), blue)

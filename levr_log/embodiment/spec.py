@@ -15,6 +15,8 @@ installed package: example-robot-data, franky-sim, ...) or a path (relative to t
 
 from __future__ import annotations
 
+import hashlib
+import json
 from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
@@ -178,6 +180,7 @@ class SimSpec(Strict):
     cube_xy_m: Annotated[tuple[float, ...], Field(min_length=2, max_length=2)] = (0.5, 0.12)
     bin_xy_m: Annotated[tuple[float, ...], Field(min_length=2, max_length=2)] = (0.5, -0.2)
     cube_edge_m: Annotated[float, Field(gt=0.005, le=0.2)] = 0.05
+    bin_height_m: Annotated[float, Field(gt=0.01, le=0.3)] = 0.08  # low for a small arm, whose jaws pass over it
     table_x_m: Annotated[tuple[float, ...], Field(min_length=2, max_length=2)] = (0.15, 0.95)
     arm_drives: tuple[Drive, ...] | None = None  # default: from each joint's effort limit
     ee_drives: tuple[Drive, ...] | None = None
@@ -219,6 +222,13 @@ class Embodiment(Strict):
     @property
     def hash(self) -> str:
         return config.content_hash(self)
+
+    @property
+    def action_hash(self) -> str:
+        """What joint targets depend on (the arm and the end effector): another sim scene, backend
+        list or description leaves a session's actions valid for the robot."""
+        doc = {"arm": self.arm.model_dump(mode="json"), "end_effector": self.end_effector.model_dump(mode="json")}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
     def to_yaml(self) -> str:
         import yaml

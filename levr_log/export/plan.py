@@ -159,6 +159,11 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
     reports: list[FeatureReport] = []
     values: dict[str, np.ndarray] = {}
     frames: dict[str, np.ndarray] = {}
+    # Ages and gaps are judged on the session's own clock: simulated time for a sim session, so a
+    # sim that ran late (a busy machine) is not refused for its 10 ms of simulated time between
+    # hand-state samples taking 60 ms of the host's.
+    clock = s.sim.sim_of_host if s.sim is not None else (lambda t: t)
+    at = clock(ticks)
 
     def check(src: _Source, sampled: align.Sampled) -> None:
         bad = ~sampled.ok
@@ -172,8 +177,8 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
     for src in sources:
         if src.rule == "nearest":
             cam = s.cameras[src.feature.removeprefix("camera ")]
-            sm = align.nearest(cam.t_ns, ticks, src.tol_ns)
-            filled = _isolated_substitutes(cam.t_ns, ticks, sm, rules)
+            sm = align.nearest(clock(cam.t_ns), at, src.tol_ns)
+            filled = _isolated_substitutes(clock(cam.t_ns), at, sm, rules)
             if filled.any():
                 sm = align.Sampled(sm.index, sm.error_ns, sm.ok | filled)
             check(src, sm)
@@ -186,19 +191,20 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
                 reports[-1].repeated_ticks = int(rep.sum())
                 reports[-1].first_repeat_s = float((ticks[rep][0] - origin) / NS)
             frames[cam.name] = cam.log_t_ns[np.clip(sm.index, 0, None)]
-    _sample_joints(values, "arm", s.arm_state, ticks, rules, check, sources, interpolate=False)
-    _sample_joints(values, "hand", s.hand_state, ticks, rules, check, sources, interpolate=True)
-    _sample_action(values, "action.arm", s.arm_action, ticks, check, sources)
-    _sample_action(values, "action.hand", s.hand_action, ticks, check, sources)
+    _sample_joints(values, "arm", s.arm_state, at, clock, rules, check, sources, interpolate=False)
+    _sample_joints(values, "hand", s.hand_state, at, clock, rules, check, sources, interpolate=True)
+    _sample_action(values, "action.arm", s.arm_action, at, clock, check, sources)
+    _sample_action(values, "action.hand", s.hand_action, at, clock, check, sources)
     for side in tracking_sides:
-        _sample_tracking(values, side, s.tracking.get(side), ticks, rules, reports, origin)
+        _sample_tracking(values, side, s.tracking.get(side), at, clock, rules, reports, (ticks[0] - origin) / NS, ticks)
 
     bad = [r for r in reports if r.required and r.bad_ticks]
     if bad:
         r = bad[0]
         what = {"nearest": "no frame within", "latest": "no sample younger than", "interpolate": "no samples bracketing it closer than"}[r.rule]
         raise EpisodeRefused(
-            f"{where}: {r.feature} has {what} {r.tolerance_ms:g} ms at {r.bad_ticks} of {ticks.size} ticks "
+            f"{where}: {r.feature} has {what} {r.tolerance_ms:g} ms{' of simulated time' if s.sim is not None else ''} "
+            f"at {r.bad_ticks} of {ticks.size} ticks "
             f"(first at {r.first_bad_s:.2f} s, worst {r.worst_ms:.0f} ms) — refused, not padded"
         )
     rep = [r for r in reports if r.repeated_ticks]
@@ -271,34 +277,35 @@ def _source(sources: list[_Source], feature: str) -> _Source:
     return next(s for s in sources if s.feature == feature)
 
 
-def _sample_joints(values, group, series: JointSeries, ticks, rules, check, sources, *, interpolate: bool) -> None:
+def _sample_joints(values, group, series: JointSeries, ticks, clock, rules, check, sources, *, interpolate: bool) -> None:
     src = _source(sources, f"{group} state")
     cols = {"pos": series.position, "vel": series.velocity, "effort": series.effort, "ee_pose": series.ee_pose}
     cols = {k: v for k, v in cols.items() if v is not None}
     if interpolate:
         stacked = np.concatenate(list(cols.values()), axis=1)
-        out, sm = align.interpolate(series.t_ns, stacked, ticks, src.tol_ns)
+        out, sm = align.interpolate(clock(series.t_ns), stacked, ticks, src.tol_ns)
         check(src, sm)
         at = 0
         for k, v in cols.items():
             values[f"{group}.{k}"] = out[:, at : at + v.shape[1]]
             at += v.shape[1]
     else:
-        sm = align.latest_before(series.t_ns, ticks, src.tol_ns)
+        sm = align.latest_before(clock(series.t_ns), ticks, src.tol_ns)
         check(src, sm)
         idx = np.clip(sm.index, 0, None)
         for k, v in cols.items():
             values[f"{group}.{k}"] = v[idx]
 
 
-def _sample_action(values, key, series: JointSeries, ticks, check, sources) -> None:
+def _sample_action(values, key, series: JointSeries, ticks, clock, check, sources) -> None:
     src = _source(sources, key.replace("action.", "") + " action")
-    sm = align.latest_before(series.t_ns, ticks, src.tol_ns)
+    sm = align.latest_before(clock(series.t_ns), ticks, src.tol_ns)
     check(src, sm)
     values[key] = series.position[np.clip(sm.index, 0, None)]
 
 
-def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, rules: Rules, reports, origin) -> None:
+def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, clock, rules: Rules, reports, first_s: float,
+                     host_ticks: np.ndarray) -> None:
     """Operator features: held latest value plus a validity flag — never a refusal."""
     n = ticks.size
     pre = f"tracking.{side}"
@@ -308,7 +315,7 @@ def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, rules: Rule
         values[f"{pre}.landmarks"] = np.zeros((n, 63))
         values[f"{pre}.valid"] = np.zeros((n, 1))
         reports.append(FeatureReport(f"operator {side}", topics.HAND_TOPICS[side], "latest",
-                                     rules.tracking_max_age_s * 1e3, n, float("inf"), (ticks[0] - origin) / NS, False))
+                                     rules.tracking_max_age_s * 1e3, n, float("inf"), first_s, False))
         return
     max_age = int(round(rules.tracking_max_age_s * NS))
     has_w = np.isfinite(tr.p_wrist_unity).all(axis=1) & np.isfinite(tr.q_wrist_unity).all(axis=1)
@@ -316,7 +323,7 @@ def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, rules: Rule
     ok = np.ones(n, bool)
     worst = 0.0
     for name, rows, arrays in (("wrist", has_w, (tr.p_wrist_unity, tr.q_wrist_unity)), ("landmarks", has_l, (tr.landmarks_unity,))):
-        t = tr.t_ns[rows]
+        t = clock(tr.t_ns[rows])
         sm = align.latest_before(t, ticks, max_age)
         ok &= sm.ok
         finite = sm.error_ns[sm.ok]
@@ -335,4 +342,4 @@ def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, rules: Rule
     values[f"{pre}.valid"] = ok.astype(np.float64)[:, None]
     bad = ~ok
     reports.append(FeatureReport(f"operator {side}", topics.HAND_TOPICS[side], "latest", rules.tracking_max_age_s * 1e3,
-                                 int(bad.sum()), worst, float((ticks[bad][0] - origin) / NS) if bad.any() else None, False))
+                                 int(bad.sum()), worst, float((host_ticks[bad][0] - host_ticks[0]) / NS) + first_s if bad.any() else None, False))

@@ -340,8 +340,8 @@ def _same_embodiment(derived: Path, robot: Robot, session: Path) -> None:
     with LogFile(derived) as lf:
         meta = lf.metadata()
     name = meta.get(DERIVED_METADATA, {}).get("embodiment") or meta.get(EMBODIMENT_METADATA, {}).get("name")
-    h = meta.get(DERIVED_METADATA, {}).get("embodiment_hash", "")
-    if name and (name != robot.name or (h and h != robot.hash)):
+    h = meta.get(DERIVED_METADATA, {}).get("embodiment_action_hash", "")
+    if name and (name != robot.name or (h and h != robot.action_hash)):
         raise UserError(
             f"{derived.name} holds actions for {name}, but {session.name}'s robot state is {robot.name}'s: "
             f"replay them onto that robot (`levr replay {session.name} --retargeted {derived.name} --to mujoco "

@@ -71,6 +71,10 @@ class SimTimeline:
     def host_of_sim(self, sim_ns: np.ndarray) -> np.ndarray:
         return interp_ns(sim_ns, self.sim_ns, self.host_ns)
 
+    def sim_of_host(self, host_ns: np.ndarray) -> np.ndarray:
+        """Simulated time of host instants (for judging a sim session's streams on its own clock)."""
+        return interp_ns(np.asarray(host_ns, np.int64), self.host_ns, self.sim_ns)
+
     def host_of_device(self, device_ns: np.ndarray) -> np.ndarray:
         return interp_ns(device_ns, self.device_ns, self.host_ns)
 

@@ -52,10 +52,12 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
         own = session_embodiment(lf) if (EMBODIMENT_METADATA in lf.metadata() or not retargeted) else None
     if own is None:
         own = session_embodiment(session)
-    if robot is not None and robot.hash != own.hash:
-        raise UserError(f"{source} holds actions for {own.name}, not {robot.name}: retarget onto {robot.name} first "
-                        f"(`levr retarget {session} --embodiment {robot.name}`)")
-    robot = own
+    if robot is not None and robot.action_hash != own.action_hash:
+        which = (f"another {own.name} (its arm or end effector differs from this file's)" if own.name == robot.name
+                 else f"{own.name}, not {robot.name}")
+        raise UserError(f"{source} holds actions for {which}: retarget onto it first "
+                        f"(`levr retarget {session} --embodiment {robot.source}`)")
+    robot = robot if robot is not None else own  # e.g. the same robot in another sim scene
     with SessionReader([session]) as r:
         task = next((m.msg.text for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.TASK), "")
     with SessionReader([source]) as r:

@@ -142,6 +142,7 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
             "side": params.side,
             "embodiment": robot.name,
             "embodiment_hash": robot.hash,
+            "embodiment_action_hash": robot.action_hash,
         },
         EMBODIMENT_METADATA: emb_meta,
     }

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from levr_log.capture.sim_quest.motion import orange_cube
-from levr_log.export import ExportRequest, Rules, export
+from levr_log.export import ExportRequest, export
 from levr_log.export.provenance import read_provenance
 from levr_log.export.streams import load_session
 from levr_log.render import render_session
@@ -48,12 +48,10 @@ def test_a_sim_running_late_gives_every_camera_tick_its_frame(slow_sim_server, t
     _, host = s.sim.frames(30.0)
     assert set(cams.frames.values()) == {host.size} and cams.skipped == 0
     root = tmp_path / "ds"
-    # Only the camera rules are what this test is about. The others are judged on the host clock,
-    # which this late sim (and the stand-in Quest in this busy process) stretches by however busy
-    # the machine is: beside two CPU hogs the hand state's 10 ms of simulated time went past the
-    # default 50 ms, and the 70 Hz actions past 250 ms.
-    rules = Rules(hand_state_max_gap_s=2.0, action_max_age_s=2.0, tracking_max_age_s=2.0)
-    export(ExportRequest([run.out], repo_id="local/late", root=root, cameras=[cams.output], rules=rules))
+    # The default rules: a sim session's ages and gaps are judged in simulated time, so however late
+    # the sim ran (beside two CPU hogs its 10 ms between hand states took over 50 ms of the host's)
+    # nothing is refused.
+    export(ExportRequest([run.out], repo_id="local/late", root=root, cameras=[cams.output]))
     ep = read_provenance(root)["episodes"][0]
     for f in ep["features"]:
         if f["feature"].startswith("camera "):

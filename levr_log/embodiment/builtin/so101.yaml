@@ -9,7 +9,7 @@ arm:
   urdf: package://example-robot-data/robots/so_arm_description/urdf/so101.urdf
   base_link: base_link
   flange_link: gripper_link
-  home_rad: [0.0, -0.6, 0.9, 1.0, 0.0]    # the jaws forward and down, ~0.2 m in front, above the table
+  home_rad: [0.0, -0.566, 0.363, 1.502, 0.0]    # the jaws down, 0.18 m in front, 0.2 m above the table
   limits:
     velocity_rad_s: [2.5, 2.5, 2.5, 3.0, 3.0]
     acceleration_rad_s2: [8, 8, 8, 10, 10]
@@ -32,9 +32,12 @@ end_effector:
     default_acceleration_rad_s2: 20
     default_jerk_rad_s3: 200
 sim:
-  cube_xy_m: [0.24, 0.08]
-  bin_xy_m: [0.22, -0.12]
+  # Where the orange-cube motion takes the jaws at the so101 parameters' 0.4 scale: over the cube
+  # at home + 0.4 × (0.16, 0), over the bin at home + 0.4 × (0.10, −0.25).
+  cube_xy_m: [0.245, 0.02]
+  bin_xy_m: [0.22, -0.10]
   cube_edge_m: 0.03
+  bin_height_m: 0.04
   table_x_m: [0.08, 0.55]
   third_person_camera: [[0.75, 0.5, 0.45], [0.2, 0.0, 0.08]]
   arm_drives:

@@ -9,7 +9,9 @@ arm:
   urdf: package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
   base_link: base_link
   flange_link: tool0
-  home_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]    # the tool pointing down, 0.49 m in front
+  # The operator frame at the FER + XHand's home pose (0.31 m in front, 0.56 m up, pointing down):
+  # a recording made on the Franka moves this robot through the same scene (solved with levr's IK).
+  home_rad: [-0.363, -1.97, 1.545, -1.146, -1.571, 2.664]
   limits:
     velocity_rad_s: [1.5, 1.5, 1.8, 2.0, 2.0, 2.0]   # teleoperation's, far below the 3.15 rad/s datasheet
     acceleration_rad_s2: [4, 4, 4, 6, 6, 6]
