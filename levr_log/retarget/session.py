@@ -111,9 +111,12 @@ def plan(sessions: Sequence[str | os.PathLike[str]], param_sets: Sequence[Retarg
         other = robot is not None and robot.hash != own.hash
         from levr_log.retarget.params import load_params
 
-        for params in param_sets or [load_params((robot or own).spec.params)]:
+        default = (robot or own).spec.params
+        for params in param_sets or [load_params(default)]:
             total += hand_frame_count(source, params)
-            jobs.append(Job(source, params, output_path(source, out, params, tagged=len(param_sets or ()) > 1,
+            # Another parameter set than the robot's own is named in the file, so outputs never overwrite.
+            tagged = len(param_sets or ()) > 1 or params.name != default
+            jobs.append(Job(source, params, output_path(source, out, params, tagged=tagged,
                                                         embodiment=robot.name if other else None),
                             robot if other else None))
     return jobs, total

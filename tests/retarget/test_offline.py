@@ -198,3 +198,22 @@ def test_cli_help_has_an_example():
     res = levr("retarget", "--help")
     assert res.returncode == 0
     assert "Example: levr retarget" in res.stdout
+
+
+def test_outputs_are_named_per_embodiment_and_parameter_set(sessions, tmp_path):
+    from levr_log.embodiment import load_embodiment
+
+    cube, _ = sessions
+    ur5 = load_embodiment("ur5_allegro")
+    cases = [
+        (None, None, "cube.retarget.mcap"),  # its own robot, its own parameters
+        ([load_params("xhand_franka_smooth")], None, "cube.retarget.xhand_franka_smooth.mcap"),
+        (None, ur5, "cube.retarget.ur5_allegro.mcap"),  # the UR5's own set (default)
+        ([load_params("so101")], ur5, "cube.retarget.ur5_allegro.so101.mcap"),
+    ]
+    names = set()
+    for sets, robot, expected in cases:
+        jobs, _ = plan([cube], sets, tmp_path, robot)
+        assert [j.output.name for j in jobs] == [expected]
+        names.add(expected)
+    assert len(names) == len(cases)  # one session holds them all, none overwriting another
