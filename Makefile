@@ -19,7 +19,7 @@ $(PY):
 	@echo "==> [1/3] creating $(VENV) with Python 3.12"
 	@$(PYTHON312) -c 'import sys; assert sys.version_info[:2] == (3, 12), f"need Python 3.12, found {sys.version.split()[0]} at {sys.executable}"'
 	$(PYTHON312) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+	@set -o pipefail; $(PY) -m pip install --quiet --upgrade pip 2>&1 | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 
 PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr
 # The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name).

@@ -144,17 +144,20 @@ def serve_robot(
     limits: Annotated[Path | None, typer.Option(help="YAML overriding the joint limits (see levr_log/robot/limits.py).")] = None,
     log: Annotated[Path | None, typer.Option(help="Log the 1 kHz state, setpoints and received commands to MCAP.")] = None,
     robot_ip: Annotated[str | None, typer.Option(help="franka/xhand: the robot's FCI address.")] = None,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="sim: the robot to simulate, a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
 ) -> None:
     """Serve the robot I/O protocol (reference-compatible, plus levr's extensions) over a 1 kHz Ruckig loop.
 
     Example: levr serve-robot --backend sim --port 5000 --log robot_state.mcap
+
+    Example: levr serve-robot --embodiment so101 --port 5001
     """
     from levr_log.robot.server import build_server, serve_until_interrupted
     from levr_log.ui import console
 
     server = build_server(backend, host=host, port=port, secret=secret, clamp=clamp, realtime=realtime,
                           log_path=str(log) if log else None, limits_path=str(limits) if limits else None,
-                          robot_ip=robot_ip)
+                          robot_ip=robot_ip, embodiment=embodiment)
     serve_until_interrupted(server, say=lambda s: console.print(s, soft_wrap=True))
 
 
@@ -205,7 +208,7 @@ def teleop(
     udp_port: Annotated[int, typer.Option(help="Quest UDP port (-1: none).")] = 9000,
     bind: Annotated[str, typer.Option(help="Address the Quest receiver listens on.")] = "127.0.0.1",
     key_clutch: Annotated[bool, typer.Option(help="Space/c toggles the clutch when stdin is a terminal.")] = True,
-    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot: a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot: a built-in (`levr embodiments`) or a YAML file (default: the one the robot server runs, else franka_xhand).")] = None,
 ) -> None:
     """Live teleoperation: Quest hand tracking → the retargeting pipeline → the robot, at the tracking rate,
     recording everything (raw lines, hands, retarget outputs, commands with stage timestamps, robot state, cameras).

@@ -11,7 +11,7 @@ from pathlib import Path
 from levr_log.capture.quest.server import QuestServerConfig
 from levr_log.capture.robot_state import split_address
 from levr_log.capture.session import Capture, CaptureSummary, capture_config
-from levr_log.embodiment import DEFAULT, load_embodiment
+from levr_log.embodiment import DEFAULT, Robot, builtin_names, load_embodiment
 from levr_log.errors import UserError
 from levr_log.live.clutch import ClutchKey
 from levr_log.live.teleop import Teleop
@@ -19,6 +19,7 @@ from levr_log.log import graceful_signals
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget import RetargetPipeline, load_params
 from levr_log.robot.client import RobotClient, RobotError
+from levr_log.robot.protocol import ServerInfo
 
 TELEOP_METADATA = "levr.teleop"
 
@@ -59,14 +60,18 @@ def run_teleop(
     # CPython's default 5 ms switch interval a tracking frame can wait several of those before it
     # runs. A shorter interval costs a little throughput and bounds that wait.
     sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
-    robot = load_embodiment(cfg.embodiment or DEFAULT)
-    params = load_params(cfg.params or robot.spec.params)
     host, port = split_address(cfg.robot)
     try:
         # One reconnect attempt per request: the frame path must not sleep through a backoff.
         client = RobotClient.shared(host, port, secret=cfg.secret, reconnect_attempts=1)
     except RobotError as e:
         raise UserError(f"teleop needs a robot: {e} (start one with `levr serve-robot`)") from None
+    try:
+        robot = embodiment_for(cfg.embodiment, client.info)
+        params = load_params(cfg.params or robot.spec.params)
+    except BaseException:
+        client.close()
+        raise
     q = cfg.quest
     cap_cfg = capture_config(out=cfg.out, task=cfg.task, cameras=cfg.cameras, sim_cameras=cfg.sim_cameras,
                              robot=cfg.robot, duration_s=cfg.duration_s, tcp_port=q.tcp_port, udp_port=q.udp_port,
@@ -106,6 +111,30 @@ def run_teleop(
             summary = _finish(cap, teleop, client, why)
     return TeleopSummary(summary.checked(cfg.out), dict(teleop.counters), teleop.latency.percentiles_ms(), params.hash,
                          f"{client.address} ({client.mode} mode, backend {client.info.backend})")
+
+
+def embodiment_for(name: str | None, info: ServerInfo) -> Robot:
+    """The robot to retarget for: `name` (a built-in or a YAML file), else the one the server says it
+    runs, else franka_xhand. One whose joints do not fit the server is refused: its targets would be
+    another robot's."""
+    if name is None and info.embodiment:
+        if info.embodiment not in builtin_names():
+            raise UserError(f"the robot server runs embodiment {info.embodiment!r}, which is not a built-in: "
+                            f"pass its YAML file with --embodiment")
+        name = info.embodiment
+    robot = load_embodiment(name or DEFAULT)
+    where = f"the robot server ({info.backend or 'reference'} backend)"
+    if info.embodiment and info.embodiment != robot.name:
+        raise UserError(f"{where} runs {info.embodiment}, not {robot.name}: pass --embodiment {info.embodiment} "
+                        f"or start the server with --embodiment {robot.name}")
+    joints = robot.arm_joints + robot.ee_joints
+    if info.joints and tuple(info.joints) != joints:
+        raise UserError(f"{where} names its joints {','.join(info.joints)}; embodiment {robot.name} names them "
+                        f"{','.join(joints)}")
+    if info.arm_dof != robot.arm_dof or (info.extended and info.hand_dof != robot.ee_dof):
+        raise UserError(f"{where} has {info.arm_dof} arm and {info.hand_dof} hand joints; embodiment {robot.name} "
+                        f"has {robot.arm_dof} and {robot.ee_dof}")
+    return robot
 
 
 def _finish(cap: Capture, teleop: Teleop, client: RobotClient, why: str) -> CaptureSummary:

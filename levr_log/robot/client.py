@@ -144,6 +144,10 @@ class RobotClient:
     def hand_dof(self) -> int:
         return self.info.hand_dof
 
+    @property
+    def arm_dof(self) -> int:
+        return self.info.arm_dof
+
     def connect(self) -> None:
         with self._lock:
             self._disconnect()
@@ -255,13 +259,13 @@ class RobotClient:
 
     # -- reference commands -------------------------------------------------------------------
     def get_state(self) -> P.ArmState:
-        return self._parse(P.parse_state, self.request("GET_STATE"))
+        return self._parse(lambda s: P.parse_state(s, self.arm_dof), self.request("GET_STATE"))
 
     def set_arm(self, q_arm: object) -> P.Ok:
-        return self._ok(P.request_line("SET_POSITION", checked(q_arm, P.ARM_DOF, "arm")))
+        return self._ok(P.request_line("SET_POSITION", checked(q_arm, self.arm_dof, "arm")))
 
     def move_to_start(self, q_arm: object, timeout_s: float = MOVE_TIMEOUT_S) -> P.Ok:
-        return self._ok(P.request_line("MOVE_TO_START", checked(q_arm, P.ARM_DOF, "arm")), timeout_s)
+        return self._ok(P.request_line("MOVE_TO_START", checked(q_arm, self.arm_dof, "arm")), timeout_s)
 
     def stop(self) -> P.Ok:
         return self._ok("STOP")
@@ -273,7 +277,7 @@ class RobotClient:
 
     def set_all(self, q_arm: object, q_hand: object | None = None) -> P.Ok:
         """Arm and hand in one round trip; a server without a hand gets the arm only."""
-        arm = checked(q_arm, P.ARM_DOF, "arm")
+        arm = checked(q_arm, self.arm_dof, "arm")
         if "all" not in self.info.caps or not self.hand_dof:
             return self._ok(P.request_line("SET_POSITION", arm))
         hand = checked(q_hand, self.hand_dof, "hand")
@@ -288,7 +292,7 @@ class RobotClient:
         if "limits" not in self.info.caps:
             e = np.zeros(0)
             return P.Limits(np.array(franka.Q_MIN_RAD), np.array(franka.Q_MAX_RAD), e, e)
-        return self._parse(lambda s: P.parse_limits(s, self.hand_dof), self.request("LIMITS"))
+        return self._parse(lambda s: P.parse_limits(s, self.hand_dof, self.arm_dof), self.request("LIMITS"))
 
     def sim_qpos(self) -> np.ndarray:
         return self._parse(P.parse_sim_qpos, self.request("SIM_QPOS"))
@@ -323,7 +327,7 @@ class Subscription:
     def __init__(self, client: RobotClient, rate_hz: float) -> None:
         self.client = client
         self.rate_hz = rate_hz
-        self.hand_dof = client.hand_dof
+        self.hand_dof, self.arm_dof = client.hand_dof, client.arm_dof
         self.polled = "stream" not in client.info.caps
         self._closed = False
         self._conn: _Lines | None = None
@@ -358,7 +362,7 @@ class Subscription:
                     return
                 raise RobotError(f"the state stream from {self.client.address} broke") from None
             if line.startswith("STREAM"):
-                yield P.parse_stream(line, self.hand_dof)
+                yield P.parse_stream(line, self.hand_dof, self.arm_dof)
 
     def _polled(self) -> Iterator[P.StreamSample]:
         period_ns = round(1e9 / self.rate_hz)
@@ -377,7 +381,7 @@ class Subscription:
                 self._t_first = t1
             self._t_last = t1
             # The server read its state somewhere inside the round trip: the middle is the best guess.
-            yield P.StreamSample(self.polls, (t0 + t1) // 2, s.q, s.dq, np.zeros(P.ARM_DOF), s.T_base_ee, e, e, e)
+            yield P.StreamSample(self.polls, (t0 + t1) // 2, s.q, s.dq, np.zeros(self.arm_dof), s.T_base_ee, e, e, e)
             self.polls += 1
             nxt = max(nxt + period_ns, t1 + (t1 - t0))
             time.sleep(max(0, nxt - time.monotonic_ns()) / 1e9)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-ARM_DOF = 7
+ARM_DOF = 7  # the reference server's (a FER); levr's server says its own in HELLO
 PROTOCOL_VERSION = 1
 MAX_LINE_BYTES = 4096  # a 19-joint SET_ALL is ~250 bytes; anything near this is garbage
 UNKNOWN = "Unknown command"  # the reference server's exact text, which clients key on
@@ -39,18 +39,19 @@ class Request:
     command: str
     values: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the numbers, if any
     text: str = ""  # HELLO's client version, AUTH's secret
+    arm_dof: int = ARM_DOF
 
     def arm(self) -> np.ndarray:
-        return self.values[:ARM_DOF]
+        return self.values[:self.arm_dof]
 
     def hand(self) -> np.ndarray:
-        return self.values[ARM_DOF:] if self.command == "SET_ALL" else self.values
+        return self.values[self.arm_dof:] if self.command == "SET_ALL" else self.values
 
 
 @dataclass(frozen=True)
 class ArmState:
-    q: np.ndarray  # (7,) rad
-    dq: np.ndarray  # (7,) rad/s
+    q: np.ndarray  # (arm_dof,) rad
+    dq: np.ndarray  # (arm_dof,) rad/s
     T_base_ee: np.ndarray  # (4, 4) O_T_EE, metres
 
     def line(self) -> str:
@@ -123,7 +124,10 @@ class Limits:
 
 @dataclass(frozen=True)
 class ServerInfo:
-    """What `HELLO` told the client (`reference()` when the server answered `ERROR Unknown command`)."""
+    """What `HELLO` told the client (`reference()` when the server answered `ERROR Unknown command`).
+
+    `embodiment` and `joints` (arm joints, then the end effector's) say which robot the numbers are
+    for; a server that does not say (an older levr) leaves them empty."""
 
     protocol: int
     arm_dof: int
@@ -132,6 +136,8 @@ class ServerInfo:
     backend: str
     auth_required: bool
     caps: frozenset[str]
+    embodiment: str = ""
+    joints: tuple[str, ...] = ()
 
     @classmethod
     def reference(cls) -> ServerInfo:
@@ -144,7 +150,9 @@ class ServerInfo:
     def line(self) -> str:
         return (f"OK levr/{self.protocol} arm_dof={self.arm_dof} hand_dof={self.hand_dof} "
                 f"rate_hz={self.rate_hz:g} backend={self.backend} "
-                f"auth={'required' if self.auth_required else 'none'} caps={','.join(sorted(self.caps))}")
+                f"auth={'required' if self.auth_required else 'none'} caps={','.join(sorted(self.caps))}"
+                + (f" embodiment={self.embodiment}" if self.embodiment else "")
+                + (f" joints={','.join(self.joints)}" if self.joints else ""))
 
 
 @dataclass(frozen=True)
@@ -243,15 +251,15 @@ def _show(tok: str) -> str:
     return repr(tok if len(tok) <= 24 else tok[:21] + "...")
 
 
-def value_count(command: str, hand_dof: int) -> int | None:
+def value_count(command: str, hand_dof: int, arm_dof: int = ARM_DOF) -> int | None:
     """How many numbers a request carries (None: it carries a word, not numbers)."""
     return {
-        "SET_POSITION": ARM_DOF, "MOVE_TO_START": ARM_DOF, "SET_HAND": hand_dof,
-        "SET_ALL": ARM_DOF + hand_dof, "SUBSCRIBE": 1,
+        "SET_POSITION": arm_dof, "MOVE_TO_START": arm_dof, "SET_HAND": hand_dof,
+        "SET_ALL": arm_dof + hand_dof, "SUBSCRIBE": 1,
     }.get(command, 0 if command in REFERENCE_COMMANDS + EXTENSION_COMMANDS else None)
 
 
-def parse_request(line: str | bytes, hand_dof: int) -> Request:
+def parse_request(line: str | bytes, hand_dof: int, arm_dof: int = ARM_DOF) -> Request:
     """A request line (without `\\n`) → Request, or ProtocolError with the reply's reason."""
     if isinstance(line, bytes):
         if len(line) > MAX_LINE_BYTES:
@@ -261,7 +269,7 @@ def parse_request(line: str | bytes, hand_dof: int) -> Request:
     if not tokens:
         raise ProtocolError(UNKNOWN)
     command, args = tokens[0], tokens[1:]
-    n = value_count(command, hand_dof)
+    n = value_count(command, hand_dof, arm_dof)
     if n is None:
         raise ProtocolError(UNKNOWN)
     if command in ("HELLO", "AUTH"):
@@ -279,7 +287,7 @@ def parse_request(line: str | bytes, hand_dof: int) -> Request:
         raise ProtocolError(f"bad rate: SUBSCRIBE takes a rate above 0 Hz, got {args[0]}")
     if command == "SUBSCRIBE" and values.size == 2 and not values[1] > 0:
         raise ProtocolError(f"bad rate: SUBSCRIBE takes a sim rate above 0 Hz, got {args[1]}")
-    return Request(command, values)
+    return Request(command, values, arm_dof=arm_dof)
 
 
 def _split(line: str, keyword: str, count: int | None = None) -> np.ndarray:
@@ -291,9 +299,10 @@ def _split(line: str, keyword: str, count: int | None = None) -> np.ndarray:
     return parse_numbers(tokens[1:])
 
 
-def parse_state(line: str) -> ArmState:
-    v = _split(line, "STATE", 2 * ARM_DOF + 16)
-    return ArmState(v[:7], v[7:14], v[14:30].reshape(4, 4, order="F"))
+def parse_state(line: str, arm_dof: int = ARM_DOF) -> ArmState:
+    a = arm_dof
+    v = _split(line, "STATE", 2 * a + 16)
+    return ArmState(v[:a], v[a:2 * a], v[2 * a:2 * a + 16].reshape(4, 4, order="F"))
 
 
 def parse_hand_state(line: str, hand_dof: int) -> HandState:
@@ -301,9 +310,9 @@ def parse_hand_state(line: str, hand_dof: int) -> HandState:
     return HandState(v[:hand_dof], v[hand_dof:2 * hand_dof], v[2 * hand_dof:])
 
 
-def parse_limits(line: str, hand_dof: int) -> Limits:
-    v = _split(line, "LIMITS", 2 * ARM_DOF + 2 * hand_dof)
-    a, h = ARM_DOF, hand_dof
+def parse_limits(line: str, hand_dof: int, arm_dof: int = ARM_DOF) -> Limits:
+    v = _split(line, "LIMITS", 2 * arm_dof + 2 * hand_dof)
+    a, h = arm_dof, hand_dof
     return Limits(v[:a], v[a:2 * a], v[2 * a:2 * a + h], v[2 * a + h:])
 
 
@@ -317,17 +326,18 @@ def parse_sim_qpos(line: str) -> np.ndarray:
     return parse_numbers(tokens[2:])
 
 
-def parse_stream(line: str, hand_dof: int) -> StreamSample:
+def parse_stream(line: str, hand_dof: int, arm_dof: int = ARM_DOF) -> StreamSample:
     tokens = line.split()
-    n = 3 * ARM_DOF + 16 + 3 * hand_dof
+    a = arm_dof
+    n = 3 * a + 16 + 3 * hand_dof
     if len(tokens) != n + 3 or tokens[0] != "STREAM":
         raise ProtocolError(f"expected a STREAM line with {n + 2} fields, got {_show(line[:40])}")
     if not (tokens[1].isdigit() and tokens[2].lstrip("-").isdigit()):
         raise ProtocolError(f"bad STREAM header: {_show(' '.join(tokens[1:3]))}")
     v = parse_numbers(tokens[3:])
-    h = hand_dof
-    return StreamSample(int(tokens[1]), int(tokens[2]), v[:7], v[7:14], v[14:21],
-                        v[21:37].reshape(4, 4, order="F"), v[37:37 + h], v[37 + h:37 + 2 * h], v[37 + 2 * h:])
+    h, e = hand_dof, 3 * a + 16
+    return StreamSample(int(tokens[1]), int(tokens[2]), v[:a], v[a:2 * a], v[2 * a:3 * a],
+                        v[3 * a:e].reshape(4, 4, order="F"), v[e:e + h], v[e + h:e + 2 * h], v[e + 2 * h:])
 
 
 def parse_sim(line: str) -> SimSample:
@@ -360,6 +370,8 @@ def parse_hello(line: str) -> ServerInfo:
             backend=fields.get("backend", ""),
             auth_required=fields.get("auth") == "required",
             caps=frozenset(c for c in fields.get("caps", "").split(",") if c),
+            embodiment=fields.get("embodiment", ""),
+            joints=tuple(j for j in fields.get("joints", "").split(",") if j),
         )
     except ValueError:
         raise ProtocolError(f"not a HELLO reply: {_show(line)}") from None

@@ -75,11 +75,12 @@ class RobotServer:
         self._sock.listen(16)
         self.port = self._sock.getsockname()[1]
         self._accept_thread: threading.Thread | None = None
-        hand_dof = loop.backend.hand_dof
-        self.hand_dof = hand_dof
-        caps = set(P.CAPS) | ({P.SIM_CAP} if loop.backend.simulated else set())
-        self.info = P.ServerInfo(P.PROTOCOL_VERSION, P.ARM_DOF, hand_dof, loop.backend.rate_hz,
-                                 config.backend_name, bool(config.secret), frozenset(caps))
+        b = loop.backend
+        self.hand_dof, self.arm_dof = b.hand_dof, b.arm_dof
+        caps = set(P.CAPS) | ({P.SIM_CAP} if b.simulated else set())
+        self.info = P.ServerInfo(P.PROTOCOL_VERSION, self.arm_dof, self.hand_dof, b.rate_hz,
+                                 config.backend_name, bool(config.secret), frozenset(caps),
+                                 b.embodiment_name, tuple(loop.arm_limits.names) + tuple(loop.hand_limits.names))
 
     @staticmethod
     def _refuse_open_bind(host: str) -> None:
@@ -190,7 +191,7 @@ class _Connection:
     def handle(self, raw: bytes, recv_ns: int) -> bool:
         """Reply to one line; False ends the connection."""
         try:
-            req = P.parse_request(raw, self.server.hand_dof)
+            req = P.parse_request(raw, self.server.hand_dof, self.server.arm_dof)
         except P.ProtocolError as e:
             self.send(P.error_line(str(e)))
             return True
@@ -401,6 +402,19 @@ def build_server(
     if not is_loopback(host) and not secret:
         # Checked before the backend starts, so a refused bind never moves a robot.
         RobotServer._refuse_open_bind(host)
+    embodiment = backend_options.pop("embodiment", None)
+    if embodiment is not None:
+        from levr_log.embodiment import load_embodiment
+
+        robot = load_embodiment(embodiment)
+        if backend not in robot.spec.backends:
+            raise UserError(f"embodiment {robot.name} has no {backend} backend "
+                            f"(it runs on: {', '.join(robot.spec.backends)})")
+        if backend == "sim":
+            backend_options["embodiment"] = embodiment
+        elif robot.name != "franka_xhand" or backend != "xhand":
+            raise UserError(f"the {backend} backend drives the robot it was built for; "
+                            f"--embodiment {robot.name} needs --backend sim")
     b = make_backend(backend, **backend_options)
     arm, hand = b.limits()
     if limits_path:
@@ -428,7 +442,8 @@ def serve_until_interrupted(server: RobotServer, say=print) -> None:
     loop = server.loop
     mode = "real time" if loop.realtime or not loop.backend.simulated else "as fast as possible"
     say(f"levr serve-robot: backend {server.config.backend_name} on {server.config.host}:{server.port} "
-        f"({loop.backend.rate_hz:g} Hz, {mode}, hand_dof={server.hand_dof}, "
+        f"({loop.backend.rate_hz:g} Hz, {mode}, {server.info.embodiment or 'embodiment unnamed'}: "
+        f"arm_dof={server.arm_dof} hand_dof={server.hand_dof}, "
         f"{'clamping' if server.config.clamp else 'refusing'} out-of-limit targets, "
         f"auth {'required' if server.config.secret else 'off'}); Ctrl-C stops")
     t0 = time.monotonic()

@@ -64,7 +64,7 @@ class _Stream:
 
     def __init__(self, client: RobotClient, rate_hz: float, sim_rate_hz: float = 0.0,
                  stop: threading.Event | None = None) -> None:
-        self.hand_dof = client.hand_dof
+        self.hand_dof, self.arm_dof = client.hand_dof, client.arm_dof
         self.stop = stop or threading.Event()  # checked between batches: a batch is never cut
         self.sock = socket.create_connection((client.host, client.port), timeout=client.timeout_s)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -127,7 +127,7 @@ class _Stream:
         for line in lines:
             try:
                 if line.startswith("STREAM"):
-                    yield P.parse_stream(line.strip(), self.hand_dof)
+                    yield P.parse_stream(line.strip(), self.hand_dof, self.arm_dof)
                 elif line.startswith("SIM "):
                     yield P.parse_sim(line.strip())
             except P.ProtocolError:

@@ -21,9 +21,9 @@ from levr_log.robot.limits import JointLimits
 class Reading:
     """Measured state of arm and hand at one control tick."""
 
-    q: np.ndarray  # (7,) rad
-    dq: np.ndarray  # (7,) rad/s
-    tau: np.ndarray  # (7,) N·m
+    q: np.ndarray  # (arm_dof,) rad
+    dq: np.ndarray  # (arm_dof,) rad/s
+    tau: np.ndarray  # (arm_dof,) N·m
     T_base_ee: np.ndarray  # (4, 4) flange pose in the base frame, m
     hand_q: np.ndarray  # (n,) rad
     hand_dq: np.ndarray
@@ -49,9 +49,17 @@ class Backend(ABC):
     # True when `step` advances simulated time without waiting (so the loop paces it).
     simulated: ClassVar[bool] = False
 
+    # The embodiment this backend drives (`levr embodiments`); HELLO reports it so a client can
+    # refuse to retarget for another robot. Empty: the backend does not say.
+    embodiment_name: str = ""
+
     @property
     @abstractmethod
     def hand_dof(self) -> int: ...
+
+    @property
+    def arm_dof(self) -> int:
+        return 7  # a Franka's; a backend for another arm says its own
 
     @abstractmethod
     def limits(self) -> tuple[JointLimits, JointLimits]:

@@ -80,6 +80,10 @@ class SimBackend(Backend):
                                    self._arm_act, self._hand_act))
 
     @property
+    def embodiment_name(self) -> str:
+        return self.robot.name
+
+    @property
     def hand_dof(self) -> int:
         return self.robot.ee_dof
 

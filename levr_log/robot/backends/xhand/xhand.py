@@ -44,6 +44,7 @@ class XHandConfig(BackendConfig):
 class XHandBackend(Backend):
     smooths_arm = True
     effort_unit = "mA"
+    embodiment_name = "franka_xhand"
 
     def __init__(self, config: XHandConfig | None = None) -> None:
         self.config = config or XHandConfig()
