@@ -137,6 +137,15 @@ PRESET_NAMES = ("levr", "lefranx", "joints")
 DEFAULT_PRESET = "levr"
 
 
+def lerobot_action_names(robot: Robot) -> tuple[str, ...]:
+    """The action keys levr's LeRobot robot and teleoperator use for `robot`: the reference's index
+    names for the Franka + XHand (so lerobot-record and `levr export --preset lefranx` datasets are
+    interchangeable), else `<joint>.pos` in radians (the `levr` preset's)."""
+    if robot.spec.robot_type == LEFRANX_ROBOT_TYPE and (robot.arm_dof, robot.ee_dof) == (7, 12):
+        return LEFRANX.action_names
+    return _levr(robot).action_names
+
+
 def preset(name: str, robot: Robot) -> Preset:
     """The schema `name` for `robot`'s datasets, or a UserError in one sentence."""
     if name == "levr":

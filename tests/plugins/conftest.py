@@ -35,12 +35,13 @@ def wait_port(port: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> No
 
 
 class Server:
-    def __init__(self, tmp: Path) -> None:
+    def __init__(self, tmp: Path, embodiment: str | None = None) -> None:
         self.port = free_port()
         self.log = tmp / "server_state.mcap"
         self.out = open(tmp / "server.out", "w")  # noqa: SIM115
         self.proc = subprocess.Popen(
-            [str(BIN / "levr"), "serve-robot", "--port", str(self.port), "--log", str(self.log)],
+            [str(BIN / "levr"), "serve-robot", "--port", str(self.port), "--log", str(self.log),
+             *(["--embodiment", embodiment] if embodiment else [])],
             stdout=self.out, stderr=subprocess.STDOUT, env=ENV,
         )
         wait_port(self.port, self.proc, 60)

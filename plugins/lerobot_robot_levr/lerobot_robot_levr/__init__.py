@@ -1,6 +1,7 @@
-"""levr's Franka + XHand robot for LeRobot's CLIs (`--robot.type=levr_franka_xhand`)."""
+"""levr's robots for LeRobot's CLIs: `--robot.type=levr --robot.embodiment=NAME` (any embodiment behind
+`levr serve-robot`), and `--robot.type=levr_franka_xhand`, the Franka + XHand."""
 
-from lerobot_robot_levr.config_levr_franka_xhand import LevrFrankaXHandConfig
-from lerobot_robot_levr.levr_franka_xhand import LevrFrankaXHand
+from lerobot_robot_levr.config_levr import LevrFrankaXHandConfig, LevrRobotConfig
+from lerobot_robot_levr.levr import LevrFrankaXHand, LevrRobot
 
-__all__ = ["LevrFrankaXHand", "LevrFrankaXHandConfig"]
+__all__ = ["LevrFrankaXHand", "LevrFrankaXHandConfig", "LevrRobot", "LevrRobotConfig"]

@@ -1,11 +1,13 @@
-"""The Franka + XHand composite over levr's robot client, in the reference (lefranx) layout.
+"""Any levr embodiment over levr's robot client; its features come from the embodiment.
 
-Observation: `observation.state` = arm pos 7, arm vel 7, O_T_EE 16 (column-major), hand pos 12,
-hand effort 12 (what the reference calls "torque") — or, with `state="joints"`, only the pos/vel
-channels that LeRobot 0.6's rollout passes to a policy — plus cameras; action: 7 arm + 12 hand joint
-targets — the names of levr's `lefranx` export preset, so a `lerobot-record` dataset and a
-`levr export --preset lefranx` dataset are interchangeable. `name` is the reference's
-`franka_fer_xhand`, which LeRobot writes as the dataset's robot_type.
+Observation: `observation.state` in one of levr's export presets (`levr`: arm pos, vel, flange pose
+16 (column-major), end-effector pos and effort, named by the embodiment's joints; `joints`: only the
+pos/vel channels LeRobot 0.6's rollout passes to a policy; for the Franka + XHand `lefranx`, the
+reference's 54-D layout and the default) plus cameras; action: one target per arm and end-effector
+joint, named as `levr_log.export.presets.lerobot_action_names` says (the reference's index names for
+the Franka + XHand, `<joint>.pos` for every other robot), so a `lerobot-record` dataset and a
+`levr export` dataset of the same robot are interchangeable. `name` (LeRobot's robot_type) is the
+embodiment's `robot_type` (the reference's `franka_fer_xhand` for the Franka + XHand).
 
 Fail closed: an action with a missing or non-finite value is not sent (the robot holds its last
 target and the server's watchdog holds after 0.5 s); targets are clipped to the server's limits.
@@ -21,37 +23,46 @@ from lerobot.cameras import make_cameras_from_configs
 from lerobot.robots import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from lerobot_robot_levr.config_levr_franka_xhand import LevrFrankaXHandConfig
+from lerobot_robot_levr.config_levr import LevrFrankaXHandConfig, LevrRobotConfig
 from levr_log.embodiment import load_embodiment
-from levr_log.export.presets import LEFRANX, preset
+from levr_log.errors import UserError
+from levr_log.export.presets import LEFRANX, LEFRANX_ROBOT_TYPE, lerobot_action_names, preset
+from levr_log.live.run import embodiment_for
 from levr_log.robot.client import RobotClient, RobotError
 
 log = logging.getLogger(__name__)
 
-ARM_DOF, HAND_DOF = 7, 12
-ACTION_NAMES = LEFRANX.action_names
-CAMERA_KEYS = dict(LEFRANX.camera_renames)  # sim camera name → the reference's key (third_person → tpv)
 
+class LevrRobot(Robot):
+    config_class = LevrRobotConfig
+    name = "levr"
 
-class LevrFrankaXHand(Robot):
-    config_class = LevrFrankaXHandConfig
-    name = "franka_fer_xhand"
-
-    def __init__(self, config: LevrFrankaXHandConfig) -> None:
+    def __init__(self, config: LevrRobotConfig) -> None:
+        try:
+            self.embodiment = load_embodiment(config.embodiment)
+            lefranx = self.embodiment.spec.robot_type == LEFRANX_ROBOT_TYPE
+            self.state_layout = config.state or ("lefranx" if lefranx else "levr")
+            self.state_names = preset(self.state_layout, self.embodiment).state_names
+        except UserError as e:
+            raise ValueError(str(e)) from None  # LeRobot's CLIs show a ValueError as one line
+        self.name = self.embodiment.spec.robot_type  # LeRobot writes it as the dataset's robot_type
         super().__init__(config)
         self.config = config
+        self.action_names = lerobot_action_names(self.embodiment)
+        # sim camera name → dataset key: the reference's (third_person → tpv) for the Franka + XHand
+        self._renames = dict(LEFRANX.camera_renames) if lefranx else {}
+        self.arm_dof = self.embodiment.arm_dof
         self.cameras = make_cameras_from_configs(config.cameras)
         self.client: RobotClient | None = None
         self._sim = None
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
         self._last_sent: dict[str, float] | None = None
         self.refused = 0
-        self.state_names = preset(config.state, load_embodiment("franka_xhand")).state_names
 
     # -- features -------------------------------------------------------------------------------
     @cached_property
     def _camera_keys(self) -> dict[str, str]:
-        keys = {c: CAMERA_KEYS.get(c, c) for c in self.config.sim_cameras}
+        keys = {c: self._renames.get(c, c) for c in self.config.sim_cameras}
         keys.update({c: c for c in self.config.cameras})
         return keys
 
@@ -68,7 +79,7 @@ class LevrFrankaXHand(Robot):
 
     @property
     def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
+        return dict.fromkeys(self.action_names, float)
 
     # -- connection -----------------------------------------------------------------------------
     @property
@@ -93,12 +104,15 @@ class LevrFrankaXHand(Robot):
             client = RobotClient.shared(cfg.host, cfg.port, secret=cfg.secret)
         except RobotError as e:
             raise ConnectionError(f"{e} (start one with `levr serve-robot`)") from None
-        if client.hand_dof != HAND_DOF:
+        robot = self.embodiment
+        try:
+            embodiment_for(self.config.embodiment, client.info)
+            if robot.ee_dof and client.hand_dof != robot.ee_dof:
+                raise UserError(f"the robot server at {client.address} has no {robot.ee_dof}-joint end effector "
+                                f"({client.mode} mode); {robot.name} needs `levr serve-robot` (extended protocol)")
+        except UserError as e:
             client.close()
-            raise ConnectionError(
-                f"the robot server at {client.address} has no {HAND_DOF}-DOF hand ({client.mode} mode); "
-                "the XHand needs `levr serve-robot` (extended protocol)"
-            )
+            raise ConnectionError(str(e)) from None
         if cfg.sim_cameras and client.info.backend != "sim":
             client.close()
             raise ConnectionError(
@@ -147,7 +161,7 @@ class LevrFrankaXHand(Robot):
         client = self._require()
         arm = client.get_state()
         hand = client.get_hand_state()
-        if self.config.state == "joints":
+        if self.state_layout == "joints":
             values = np.concatenate([arm.q, arm.dq, hand.q, hand.dq])
         else:
             values = np.concatenate([arm.q, arm.dq, arm.T_base_ee.ravel(order="F"), hand.q, hand.effort])
@@ -162,22 +176,30 @@ class LevrFrankaXHand(Robot):
     def send_action(self, action: dict) -> dict:
         client = self._require()
         try:
-            q = np.array([float(action[n]) for n in ACTION_NAMES])
+            q = np.array([float(action[n]) for n in self.action_names])
         except (KeyError, TypeError, ValueError) as e:
             return self._hold(f"action is missing or has a bad value ({e})")
         if not np.all(np.isfinite(q)):
             return self._hold("action has a non-finite value")
         lo, hi = self._limits
         q = np.clip(q, lo, hi)
-        if self.config.max_relative_target is not None and self._last_sent is not None:
-            prev = np.array([self._last_sent[n] for n in ACTION_NAMES])
+        if self.config.max_relative_target is not None:
+            # From the last target, or (the first action) from where the robot is, as LeRobot's
+            # followers do: a first action far away must not go out whole either.
+            if self._last_sent is not None:
+                prev = np.array([self._last_sent[n] for n in self.action_names])
+            else:
+                try:
+                    prev = self._measured(client)
+                except RobotError as e:
+                    return self._hold(str(e))
             step = self.config.max_relative_target
             q = np.clip(q, prev - step, prev + step)
         try:
-            client.set_all(q[:ARM_DOF], q[ARM_DOF:])
+            client.set_all(q[:self.arm_dof], q[self.arm_dof:])
         except RobotError as e:
             return self._hold(str(e))
-        self._last_sent = {n: float(v) for n, v in zip(ACTION_NAMES, q, strict=True)}
+        self._last_sent = {n: float(v) for n, v in zip(self.action_names, q, strict=True)}
         return dict(self._last_sent)
 
     def _hold(self, why: str) -> dict:
@@ -186,8 +208,17 @@ class LevrFrankaXHand(Robot):
         log.warning("%s: not sent, holding: %s", self, why)
         if self._last_sent is not None:
             return dict(self._last_sent)
-        client = self._require()
-        arm, hand = client.get_state(), client.get_hand_state()
-        return {n: float(v) for n, v in zip(ACTION_NAMES, np.concatenate([arm.q, hand.q]), strict=True)}
+        q = self._measured(self._require())
+        return {n: float(v) for n, v in zip(self.action_names, q, strict=True)}
+
+    def _measured(self, client: RobotClient) -> np.ndarray:
+        arm = client.get_state().q
+        return np.concatenate([arm, client.get_hand_state().q]) if self.embodiment.ee_dof else arm
+
+
+class LevrFrankaXHand(LevrRobot):
+    """`--robot.type=levr_franka_xhand`: the Franka + XHand, as earlier levr releases named it."""
+
+    config_class = LevrFrankaXHandConfig
 
 
