@@ -56,10 +56,15 @@ class Teleop:
     recording and the live pipeline see the same frames.
     """
 
-    def __init__(self, pipeline: RetargetPipeline, client: RobotClient, *, send: bool = True) -> None:
+    def __init__(self, pipeline: RetargetPipeline, client: RobotClient | None, *, send: bool = True,
+                 anchor_q: np.ndarray | None = None) -> None:
+        """`client=None` (with `send=False`): no robot to measure — the arm is taken to be where it
+        was last sent, so anchors use the latest target, or `anchor_q` (default: the embodiment's
+        home pose) before the first one."""
         self.pipeline = pipeline
         self.client = client
         self.send = send
+        self.anchor_q = anchor_q
         self.capture = None
         self.counters: Counter[str] = Counter()
         self.latency = Latency()
@@ -70,7 +75,7 @@ class Teleop:
         self._fist_closed = False
         self._clutch_by: str | None = None  # what engaged the clutch the pipeline was told of
         self._seq = 0
-        self._with_hand = client.hand_dof > 0
+        self._with_hand = (client.hand_dof if client is not None else pipeline.robot.ee_dof) > 0
         self._robot_down_until = 0.0
         self.last_error = ""
         self._client_lock = threading.Lock()  # the client is one connection: one user at a time
@@ -128,6 +133,9 @@ class Teleop:
         state = self._arm_state
         if state is not None and 0 <= mono_ns - state[0] < STATE_FRESH_NS:
             q = np.asarray(state[1].position, dtype=float)  # the measured arm from the stream: no round trip
+        elif self.client is None:
+            q = self.targets[0] if self.targets is not None else np.asarray(
+                self.anchor_q if self.anchor_q is not None else self.pipeline.robot.home_arm, dtype=float)
         else:
             try:
                 with self._client_lock:
