@@ -251,3 +251,40 @@ def test_lerobot_teleoperate_drives_the_so101_follower_in_its_units(calibration,
     np.testing.assert_array_equal(_positions(derived.output, topics.RETARGET_HAND), live_grip)
     with LogFile(session) as f:
         assert json.loads(f.attachment("lerobot_calibration.json")) == cal
+
+
+def test_without_a_server_each_episode_file_anchors_where_the_last_one_left_the_arm(calibration, tmp_path):
+    """lerobot-record's phases start a new raw file: with no robot to measure, it anchors on the last
+    target (not home, which would throw the arm back), and re-retargets to its own radians."""
+    from tests.fixtures.wait import wait_until
+
+    cal, path = calibration
+    teleop = LevrVR(LevrVRConfig(embodiment="so101", calibration=str(path), tcp_port=0, udp_port=None,
+                                 log_dir=str(tmp_path / "raw")))
+    teleop.connect()
+    box: dict = {}
+
+    def on_update(k: int) -> None:
+        if k == 110:  # the arm is on its way by now
+            old = teleop._seg
+            teleop._on_phase("Recording episode 0")  # what lerobot-record logs
+            box["before"] = _taken(old.teleop)
+
+    try:
+        report = stream_motion(SimQuestConfig(port=teleop.quest.tcp_address[1], dialect=DIALECTS["hts"],
+                                              hands=("right", "left")), reach_and_grasp(), 2.5, on_update=on_update)
+        frames = report.packets["right"]
+        assert wait_until(lambda: box["before"] + _taken(teleop._seg.teleop) >= frames)
+    finally:
+        teleop.disconnect()
+    folder = teleop.folder
+    session, episode = folder / "session.mcap", folder / "episode_000000.mcap"
+    before, after = _positions(session, topics.RETARGET_ARM), _positions(episode, topics.RETARGET_ARM)
+    assert len(before) == box["before"] and len(before) + len(after) == frames
+    with SessionReader([episode]) as r:
+        (anchor,) = [m.msg for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.ANCHOR]
+    np.testing.assert_array_equal(anchor.values, before[-1])
+    assert np.abs(before[-1] - teleop.robot.home_arm).max() > 0.05, "the arm had left home"
+    assert np.abs(after[0] - before[-1]).max() < 0.05, "no jump at the file boundary"
+    derived = retarget_session(episode, load_params("so101"), tmp_path / "ep.mcap")
+    np.testing.assert_array_equal(_positions(derived.output, topics.RETARGET_ARM), after)
