@@ -410,7 +410,7 @@ def build_server(
         if backend not in robot.spec.backends:
             raise UserError(f"embodiment {robot.name} has no {backend} backend "
                             f"(it runs on: {', '.join(robot.spec.backends)})")
-        if backend == "sim":
+        if backend in ("sim", "lerobot"):
             backend_options["embodiment"] = embodiment
         elif robot.name != "franka_xhand" or backend != "xhand":
             raise UserError(f"the {backend} backend drives the robot it was built for; "

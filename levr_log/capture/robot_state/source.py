@@ -229,7 +229,8 @@ class RobotStateSource:
         self.client = None
         try:
             extended = "stream" in client.info.caps
-            rate = self.config.rate_hz if extended else min(self.config.rate_hz, _POLL_MAX_HZ)
+            # Every sample the server's loop makes, at most: a LeRobot arm's loop runs at its bus's pace.
+            rate = min(self.config.rate_hz, client.info.rate_hz) if extended else min(self.config.rate_hz, _POLL_MAX_HZ)
             sub = _Stream(client, rate, self.config.sim_rate_hz, self._stop) if extended else client.subscribe(rate)
         except BaseException:
             client.close()

@@ -134,4 +134,4 @@ def make_backend(name: str, **options: object) -> Backend:
 
 def _load_builtin() -> None:
     # Importing the folders runs their @register_backend; optional SDKs are imported lazily inside.
-    from levr_log.robot.backends import franka, sim, xhand  # noqa: F401
+    from levr_log.robot.backends import franka, lerobot, sim, xhand  # noqa: F401
