@@ -5,8 +5,10 @@ Three processes on loopback, as in the lab: `levr serve-robot` (sim, real time),
 (`levr sim-quest`, both hands at 70 Hz, HTS over TCP). Latency comes from the stage timestamps
 teleop logs with every command (recv → parsed → retargeted → sent, host monotonic clock), so it is
 levr's processing time, not the benchmark's. Absolute (BENCHMARKS.md has no baseline for B3); the
-run is repeated `--runs` times and the median of each percentile is reported. Targets: p50 ≤ 2 ms,
-p99 ≤ 5 ms, no frame skipped.
+run is repeated `--runs` times and the median of each percentile is reported. Targets: p50 ≤ 3 ms,
+p99 ≤ 6 ms, no frame skipped, for every embodiment (`--embodiments`: the server runs that robot and
+teleop retargets for it, numerical IK included). `--inline` retargets on the receiver's thread
+instead of teleop's retargeting process, for comparison.
 
 Prints one JSON line per run and per stage, then the result line last.
 """
@@ -28,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks._common import emitter  # noqa: E402
+from levr_log.embodiment import builtin_names  # noqa: E402
 from levr_log.log import SessionReader, topics  # noqa: E402
 from tests.fixtures.net import free_port  # noqa: E402
 
@@ -43,18 +46,18 @@ def proc_cpu_s(pid: int) -> float:
 emit = emitter("b3_latency")
 
 
-def one_run(d: Path, seconds: float, k: int) -> dict:
+def one_run(d: Path, seconds: float, k: int, embodiment: str, inline: bool) -> dict:
     robot_port, quest_port = free_port(), free_port()
-    session = d / f"live{k}.mcap"
-    server = subprocess.Popen([*LEVR, "serve-robot", "--port", str(robot_port)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True)
+    session = d / f"live_{embodiment}_{k}.mcap"
+    server = subprocess.Popen([*LEVR, "serve-robot", "--port", str(robot_port), "--embodiment", embodiment],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     teleop = None
     try:
         server.stdout.readline()
         teleop = subprocess.Popen([*LEVR, "teleop", "--out", str(session), "--robot", f"127.0.0.1:{robot_port}",
                                    "--tcp-port", str(quest_port), "--udp-port", "-1", "--no-key-clutch",
-                                   "--duration", str(seconds + 4)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True)
+                                   "--duration", str(seconds + 4), *(["--inline-retarget"] if inline else [])],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         teleop.stdout.readline()
         cpu0, wall0 = proc_cpu_s(teleop.pid), time.perf_counter()
         quest = subprocess.run([*LEVR, "sim-quest", "--port", str(quest_port), "--duration", str(seconds),
@@ -86,7 +89,7 @@ def one_run(d: Path, seconds: float, k: int) -> dict:
     right_sent = sent["packets"].get("right", 0)
     superseded = next((int(w) for line in out.splitlines() if "superseded" in line
                        for w, nxt in zip(line.split(), line.split()[1:], strict=False) if nxt == "superseded"), 0)
-    row = {"run": k, "seconds": seconds, "commands": len(cmds), "right_frames_sent_by_quest": right_sent,
+    row = {"embodiment": embodiment, "inline": inline, "run": k, "seconds": seconds, "commands": len(cmds), "right_frames_sent_by_quest": right_sent,
            "right_frames_recorded": frames, "raw_lines_recorded": raw, "raw_lines_sent": sent["lines"],
            "recorder_dropped": drops, "skipped": right_sent - len(cmds), "superseded": superseded,
            "teleop_cpu_s": teleop_cpu_s, "teleop_wall_s": teleop_wall_s,
@@ -95,7 +98,7 @@ def one_run(d: Path, seconds: float, k: int) -> dict:
            "max_ms": float(lat.max()), "max_after_first_ms": float(lat[1:].max()) if lat.size > 1 else 0.0}
     emit(**row)
     for name, v in stages.items():
-        emit(run=k, stage=name, p50_ms=float(np.percentile(v, 50)), p99_ms=float(np.percentile(v, 99)),
+        emit(embodiment=embodiment, run=k, stage=name, p50_ms=float(np.percentile(v, 50)), p99_ms=float(np.percentile(v, 99)),
              max_ms=float(v.max()))
     return row
 
@@ -105,19 +108,26 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="8 s of tracking, 1 run (CI smoke)")
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--runs", type=int, default=None)
+    ap.add_argument("--embodiments", nargs="*", default=None, metavar="NAME",
+                    help="these embodiments (none given: every built-in; default franka_xhand)")
+    ap.add_argument("--inline", action="store_true", help="retarget on the receiver's thread (no retargeting process)")
     args = ap.parse_args()
     seconds = args.seconds or (8.0 if args.quick else 60.0)
     runs = args.runs or (1 if args.quick else 3)
+    names = ["franka_xhand"] if args.embodiments is None else (args.embodiments or builtin_names())
+    lines = []
     with tempfile.TemporaryDirectory() as d:
-        rows = [one_run(Path(d), seconds, k) for k in range(runs)]
-    med = {k: statistics.median(r[k] for r in rows) for k in ("p50_ms", "p99_ms", "max_ms", "max_after_first_ms")}
-    skipped = sum(r["skipped"] for r in rows)
-    emit(result="latency", runs=runs, seconds=seconds, skipped_total=skipped, **med,
-         target_p50_ms=2.0, target_p99_ms=5.0)
-    print(f"B3: line received → command on the robot socket at 70 Hz with recording on: p50 {med['p50_ms']:.2f} ms "
-          f"(target ≤ 2), p99 {med['p99_ms']:.2f} ms (target ≤ 5), max {med['max_ms']:.2f} ms "
-          f"({med['max_after_first_ms']:.2f} ms after the first frame); {skipped} frames skipped "
-          f"(median of {runs} runs)")
+        for name in names:
+            rows = [one_run(Path(d), seconds, k, name, args.inline) for k in range(runs)]
+            med = {k: statistics.median(r[k] for r in rows) for k in ("p50_ms", "p99_ms", "max_ms", "max_after_first_ms")}
+            skipped = sum(r["skipped"] for r in rows)
+            emit(result="latency", embodiment=name, inline=args.inline, runs=runs, seconds=seconds,
+                 skipped_total=skipped, **med, target_p50_ms=3.0, target_p99_ms=6.0)
+            lines.append(f"B3 {name}{' (inline)' if args.inline else ''}: line received → command on the robot socket "
+                         f"at 70 Hz with recording on: p50 {med['p50_ms']:.2f} ms (target ≤ 3), p99 {med['p99_ms']:.2f} ms "
+                         f"(target ≤ 6), max {med['max_ms']:.2f} ms ({med['max_after_first_ms']:.2f} ms after the first "
+                         f"frame); {skipped} frames skipped (median of {runs} runs of {seconds:g} s)")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -135,7 +135,7 @@ def report(
 
 @app.command("serve-robot")
 def serve_robot(
-    backend: Annotated[str, typer.Option(help="sim (MuJoCo), franka (franky) or xhand (franky + XHand SDK).")] = "sim",
+    backend: Annotated[str, typer.Option(help="sim (MuJoCo), franka (franky), xhand (franky + XHand SDK) or lerobot (a LeRobot arm class, e.g. SO-101).")] = "sim",
     host: Annotated[str, typer.Option(help="Address to listen on; anything but loopback needs --secret.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port (the reference server's is 5000).")] = 5000,
     realtime: Annotated[bool, typer.Option("--realtime/--fast", help="sim: 1 kHz in real time, or as fast as possible.")] = True,
@@ -145,19 +145,24 @@ def serve_robot(
     log: Annotated[Path | None, typer.Option(help="Log the 1 kHz state, setpoints and received commands to MCAP.")] = None,
     robot_ip: Annotated[str | None, typer.Option(help="franka/xhand: the robot's FCI address.")] = None,
     embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="sim: the robot to simulate, a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
+    robot_config: Annotated[Path | None, typer.Option(help="lerobot: YAML of the LeRobot robot config's fields (port, id, use_degrees, ...).")] = None,
+    rate_hz: Annotated[float | None, typer.Option(help="lerobot: control rate, one bus read and write per period (default 50).")] = None,
 ) -> None:
     """Serve the robot I/O protocol (reference-compatible, plus levr's extensions) over a 1 kHz Ruckig loop.
 
     Example: levr serve-robot --backend sim --port 5000 --log robot_state.mcap
 
     Example: levr serve-robot --embodiment so101 --port 5001
+
+    Example: levr serve-robot --backend lerobot --embodiment so101 --robot-config so101.yaml
     """
     from levr_log.robot.server import build_server, serve_until_interrupted
     from levr_log.ui import console
 
     server = build_server(backend, host=host, port=port, secret=secret, clamp=clamp, realtime=realtime,
                           log_path=str(log) if log else None, limits_path=str(limits) if limits else None,
-                          robot_ip=robot_ip, embodiment=embodiment)
+                          robot_ip=robot_ip, embodiment=embodiment,
+                          robot_config=str(robot_config) if robot_config else None, rate_hz=rate_hz)
     serve_until_interrupted(server, say=lambda s: console.print(s, soft_wrap=True))
 
 
@@ -197,8 +202,9 @@ def replay(
 @app.command()
 def teleop(
     out: Annotated[Path, typer.Option(help="The session file to write (never overwritten).")],
-    robot: Annotated[str, typer.Option(help="HOST:PORT of the robot server (levr serve-robot or the reference one).")] = "127.0.0.1:5000",
-    params: Annotated[str | None, typer.Option("--params", "-p", help="Retargeting parameters: YAML or a shipped set (default xhand_franka).")] = None,
+    robot: Annotated[str, typer.Option(help="HOST:PORT of the robot server (levr serve-robot or the reference one), or lerobot:TYPE for one of LeRobot's arms driven directly (e.g. lerobot:so101_follower, with --robot-config).")] = "127.0.0.1:5000",
+    robot_config: Annotated[Path | None, typer.Option(help="--robot lerobot:TYPE: YAML of the LeRobot robot config's fields (port, id, use_degrees, ...).")] = None,
+    params: Annotated[str | None, typer.Option("--params", "-p", help="Retargeting parameters: YAML or a shipped set (default: the embodiment's own).")] = None,
     secret: Annotated[str | None, typer.Option(envvar="LEVR_ROBOT_SECRET", help="Shared secret, if the robot server asks.")] = None,
     task: Annotated[str, typer.Option(help="Task description stored with the session.")] = "",
     camera: Annotated[list[str] | None, typer.Option(help="NAME=SPEC, repeatable (as in levr capture).")] = None,
@@ -209,19 +215,23 @@ def teleop(
     bind: Annotated[str, typer.Option(help="Address the Quest receiver listens on.")] = "127.0.0.1",
     key_clutch: Annotated[bool, typer.Option(help="Space/c toggles the clutch when stdin is a terminal.")] = True,
     embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot: a built-in (`levr embodiments`) or a YAML file (default: the one the robot server runs, else franka_xhand).")] = None,
+    inline_retarget: Annotated[bool, typer.Option("--inline-retarget", help="Retarget on the receiver's thread instead of a process of its own (for comparison; slower under load).")] = False,
 ) -> None:
     """Live teleoperation: Quest hand tracking → the retargeting pipeline → the robot, at the tracking rate,
     recording everything (raw lines, hands, retarget outputs, commands with stage timestamps, robot state, cameras).
 
     The clutch is the legacy leftFist gesture or the space key; releasing it re-anchors on the measured arm pose.
     Example: levr teleop --out session.mcap --robot 127.0.0.1:5000 --sim-cameras --task "pick the cube"
+
+    Example: levr teleop --out so101.mcap --robot lerobot:so101_follower --robot-config so101.yaml
     """
     from levr_log.capture.quest.server import QuestServerConfig
     from levr_log.live import TeleopConfig, ready_line, run_teleop, summary_lines
     from levr_log.ui import console
 
-    cfg = TeleopConfig(out=out, robot=robot, params=params, embodiment=embodiment, secret=secret, task=task, cameras=camera or [],
-                       sim_cameras=sim_cameras, duration_s=duration, key_clutch=key_clutch,
+    cfg = TeleopConfig(out=out, robot=robot, robot_config=str(robot_config) if robot_config else None,
+                       params=params, embodiment=embodiment, secret=secret, task=task, cameras=camera or [],
+                       sim_cameras=sim_cameras, duration_s=duration, key_clutch=key_clutch, retarget_process=not inline_retarget,
                        quest=QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=None if udp_port < 0 else udp_port))
 
     def ready(cap) -> None:

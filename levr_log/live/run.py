@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from levr_log.capture.quest.server import QuestServerConfig
@@ -22,12 +22,14 @@ from levr_log.robot.client import RobotClient, RobotError
 from levr_log.robot.protocol import ServerInfo
 
 TELEOP_METADATA = "levr.teleop"
+LEROBOT_PREFIX = "lerobot:"
 
 
 @dataclass
 class TeleopConfig:
     out: Path
-    robot: str = "127.0.0.1:5000"
+    robot: str = "127.0.0.1:5000"  # HOST:PORT of a robot server, or lerobot:TYPE (one of LeRobot's arms)
+    robot_config: str | None = None  # lerobot:TYPE: YAML of the LeRobot robot config's fields
     params: str | None = None  # file or shipped name; default: the embodiment's own set
     embodiment: str | None = None  # built-in name or YAML; default franka_xhand
     secret: str | None = None
@@ -37,6 +39,7 @@ class TeleopConfig:
     duration_s: float | None = None
     quest: QuestServerConfig = field(default_factory=QuestServerConfig)
     key_clutch: bool = True
+    retarget_process: bool = True  # retarget in a process of its own (levr_log/live/worker.py)
 
 
 @dataclass
@@ -60,23 +63,52 @@ def run_teleop(
     # CPython's default 5 ms switch interval a tracking frame can wait several of those before it
     # runs. A shorter interval costs a little throughput and bounds that wait.
     sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
-    host, port = split_address(cfg.robot)
+    local = None
+    if cfg.robot.startswith(LEROBOT_PREFIX):
+        # One of LeRobot's arms: its class runs behind an in-process levr server on loopback, so
+        # the path from here on (Ruckig limits, watchdog hold, 1 kHz-style state recording) is the
+        # one every levr robot takes.
+        local = lerobot_server(cfg.robot.removeprefix(LEROBOT_PREFIX), cfg.robot_config, cfg.embodiment)
+        cfg = replace(cfg, robot=f"127.0.0.1:{local.port}")
     try:
-        # One reconnect attempt per request: the frame path must not sleep through a backoff.
-        client = RobotClient.shared(host, port, secret=cfg.secret, reconnect_attempts=1)
-    except RobotError as e:
-        raise UserError(f"teleop needs a robot: {e} (start one with `levr serve-robot`)") from None
-    try:
-        robot = embodiment_for(cfg.embodiment, client.info)
-        params = load_params(cfg.params or robot.spec.params)
-    except BaseException:
-        client.close()
-        raise
+        host, port = split_address(cfg.robot)
+        try:
+            # One reconnect attempt per request: the frame path must not sleep through a backoff.
+            client = RobotClient.shared(host, port, secret=cfg.secret, reconnect_attempts=1)
+        except RobotError as e:
+            raise UserError(f"teleop needs a robot: {e} (start one with `levr serve-robot`)") from None
+        try:
+            robot = embodiment_for(cfg.embodiment, client.info)
+            params = load_params(cfg.params or robot.spec.params)
+        except BaseException:
+            client.close()
+            raise
+        return _teleop(cfg, client, robot, params, on_ready)
+    finally:
+        if local is not None:
+            local.close()  # a controlled stop and hold, then LeRobot's own disconnect
+
+
+def lerobot_server(robot_type: str, robot_config: str | None, embodiment: str | None):
+    """A levr robot server on a free loopback port in front of LeRobot's `robot_type` class."""
+    from levr_log.robot import build_server
+
+    if embodiment is None:
+        fits = [n for n in builtin_names() if (r := load_embodiment(n)).spec.robot_type == robot_type
+                and "lerobot" in r.spec.backends]
+        if not fits:
+            raise UserError(f"no built-in embodiment is LeRobot's {robot_type}: pass --embodiment FILE")
+        embodiment = fits[0]
+    return build_server("lerobot", port=0, embodiment=embodiment, robot_type=robot_type,
+                        robot_config=robot_config or "").start()
+
+
+def _teleop(cfg: TeleopConfig, client: RobotClient, robot: Robot, params, on_ready) -> TeleopSummary:
     q = cfg.quest
     cap_cfg = capture_config(out=cfg.out, task=cfg.task, cameras=cfg.cameras, sim_cameras=cfg.sim_cameras,
                              robot=cfg.robot, duration_s=cfg.duration_s, tcp_port=q.tcp_port, udp_port=q.udp_port,
                              bind=q.bind, pinky_shifted=q.pinky_shifted, embodiment=robot)
-    teleop = Teleop(RetargetPipeline(params, robot), client)
+    teleop = Teleop(RetargetPipeline(params, robot), client, process=cfg.retarget_process)
     cap = Capture(cap_cfg, tap=teleop.tap)
     teleop.capture = cap
     key = ClutchKey(teleop.toggle_key_clutch) if cfg.key_clutch else None

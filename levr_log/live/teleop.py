@@ -1,8 +1,9 @@
 """Live teleoperation, one tracking frame at a time: the capture's tap → RetargetPipeline → robot.
 
-Retargeting runs on the Quest receiver's thread (no hand-off before the pipeline): every hand
-packet the recorder got is stepped through the same `RetargetPipeline` offline retargeting uses.
-The targets go to the robot from a sender thread through a one-slot mailbox (the newest target
+Every hand packet the recorder got is stepped through the same `RetargetPipeline` offline
+retargeting uses: on the Quest receiver's thread, or (`levr teleop`) in a process of its own fed in
+order from that thread (levr_log/live/worker.py), so a frame never waits for this interpreter's
+recorder and 1 kHz state reader. The targets go to the robot from a sender thread through a one-slot mailbox (the newest target
 wins; a superseded one is counted), so the receiver never waits on the robot's socket — a slow or
 stalled robot server cannot delay the recording's receive times. Everything that shapes the outputs is *recorded before the
 frame it affects* (ANCHOR with the measured arm q at the first frame and on every clutch release,
@@ -25,6 +26,7 @@ from google.protobuf.message import Message
 
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
+from levr_log.live.worker import InlineRetarget, RetargetProcess
 from levr_log.retarget import RetargetPipeline
 from levr_log.robot.client import InvalidTarget, RobotClient, RobotError, RobotRefused
 
@@ -57,10 +59,11 @@ class Teleop:
     """
 
     def __init__(self, pipeline: RetargetPipeline, client: RobotClient | None, *, send: bool = True,
-                 anchor_q: np.ndarray | None = None) -> None:
+                 anchor_q: np.ndarray | None = None, process: bool = False) -> None:
         """`client=None` (with `send=False`): no robot to measure — the arm is taken to be where it
         was last sent, so anchors use the latest target, or `anchor_q` (default: the embodiment's
-        home pose) before the first one."""
+        home pose) before the first one. `process`: retarget in a process of its own
+        (levr_log/live/worker.py), so frames do not wait on this interpreter's other threads."""
         self.pipeline = pipeline
         self.client = client
         self.send = send
@@ -84,6 +87,7 @@ class Teleop:
         self._closing = False
         self._sender: threading.Thread | None = None
         self._arm_state: tuple[int, pb.JointState] | None = None  # (mono_ns, msg) from the state stream
+        self._retarget = (RetargetProcess if process else InlineRetarget)(pipeline, self._on_result)
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_key_clutch(self, engaged: bool) -> None:
@@ -106,7 +110,9 @@ class Teleop:
             self._frame(topic, msg, mono_ns)
 
     def close(self) -> None:
-        """Stop sending (the sender finishes the command in flight). Idempotent."""
+        """Take the results of the frames still being retargeted, then stop sending (the sender
+        finishes the command in flight). Idempotent."""
+        self._retarget.drain()  # any still out after its timeout come back as errors on close
         with self._cv:
             self.send = False
             self._closing = True
@@ -117,6 +123,7 @@ class Teleop:
         if self._sender is not None:
             self._sender.join(timeout=5)
             self._sender = None
+        self._retarget.close()
 
     def request(self, fn):
         """Run `fn(client)` between the sender's commands (e.g. the final STOP)."""
@@ -127,7 +134,7 @@ class Teleop:
     def _event(self, kind: int, mono_ns: int, text: str = "", values=()) -> None:
         ev = _EV(kind=kind, text=text, source="teleop", values=list(values))
         self.recorder.put(topics.SESSION_EVENTS, ev, mono_ns)
-        self.pipeline.step(topics.SESSION_EVENTS, ev, self.recorder.clock.to_log_ns(mono_ns))
+        self._retarget.submit(topics.SESSION_EVENTS, ev, self.recorder.clock.to_log_ns(mono_ns))
 
     def _anchor(self, mono_ns: int, why: str) -> None:
         state = self._arm_state
@@ -175,15 +182,17 @@ class Teleop:
             self._anchor(mono_ns - 3, "teleop start")
         if topic == self.pipeline.hand_topic or self.pipeline.params.clutch_on_left_fist:
             self._clutch_transitions(msg, mono_ns)
-        log_ns = self.recorder.clock.to_log_ns(mono_ns)
-        try:
-            outputs = self.pipeline.step(topic, msg, log_ns)
-        except Exception as e:  # noqa: BLE001 — a retargeting bug must not move the robot
-            self._fail("retarget", f"{type(e).__name__}: {e}")
+        self._retarget.submit(topic, msg, self.recorder.clock.to_log_ns(mono_ns), (msg, mono_ns))
+
+    def _on_result(self, ctx, outputs, retargeted: int, error: str | None) -> None:
+        """A step's outputs (on the caller's thread inline, on the worker's reader thread otherwise):
+        recorded, then offered to the robot. `ctx` is None for an event's step."""
+        if error is not None:
+            self._fail("retarget", error)
             return
-        if not outputs:
+        if ctx is None or not outputs:
             return
-        retargeted = time.monotonic_ns()
+        msg, mono_ns = ctx
         arm = hand = None
         for out_topic, out in outputs:
             self.recorder.put(out_topic, out, mono_ns, retargeted)

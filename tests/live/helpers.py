@@ -45,7 +45,8 @@ def after_frame(teleop, k: int) -> None:
 
 def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str = "hts",
              during=None, on_update=None, duration_s: float | None = None, sim_cameras: bool = False,
-             stop_when_streamed: bool = True) -> LiveRun:
+             stop_when_streamed: bool = True, robot: str | None = None, robot_config: str | None = None,
+             retarget_process: bool = True) -> LiveRun:
     """Teleop for the stand-in Quest's `motion` streamed for `seconds`; `during(teleop)` runs alongside,
     `on_update(k, teleop)` on the stand-in's thread after it sent frame k (see `after_frame`).
     `stop_when_streamed`: stop teleop once it has taken and settled every frame streamed (as an
@@ -58,7 +59,8 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
         box["cap"] = cap
         ready.set()
 
-    cfg = TeleopConfig(out=out, robot=f"127.0.0.1:{robot_port}", key_clutch=False, sim_cameras=sim_cameras,
+    cfg = TeleopConfig(out=out, robot=robot or f"127.0.0.1:{robot_port}", robot_config=robot_config,
+                       key_clutch=False, sim_cameras=sim_cameras, retarget_process=retarget_process,
                        # A backstop only when stopping on the stream: the helper stops it.
                        duration_s=duration_s or seconds + (600.0 if stop_when_streamed else 4.0),
                        quest=QuestServerConfig(tcp_port=0, udp_port=None))

@@ -3,6 +3,7 @@ of the recording reproduces the actions sent live, clutch and re-anchoring inclu
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -230,11 +231,35 @@ def test_retarget_failure_sends_nothing_for_that_frame(tmp_path, sim_server):
 
         teleop.pipeline.step = flaky
 
-    run = run_live(tmp_path / "flaky.mcap", sim_server.port, orange_cube(), seconds=2.0, during=break_one)
+    # Inline, so the pipeline can be broken from here (the process case is the next test).
+    run = run_live(tmp_path / "flaky.mcap", sim_server.port, orange_cube(), seconds=2.0, during=break_one,
+                   retarget_process=False)
     assert run.summary.counters["failed/retarget"] == 1
     assert_accounted(run.summary.counters, 140)  # one frame never made it to the sender
     errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
     assert errors == ["retarget: RuntimeError: solver exploded"]
+
+
+def test_retargeting_process_dying_holds_the_robot_and_keeps_recording(tmp_path, sim_server):
+    killed = {}
+
+    def kill_worker(k, teleop):
+        if k == 60:
+            after_frame(teleop, k)
+            killed["sent"] = teleop.counters["sent"]
+            os.kill(teleop._retarget.pid, signal.SIGKILL)
+
+    run = run_live(tmp_path / "died.mcap", sim_server.port, orange_cube(), seconds=2.0, on_update=kill_worker)
+    c = run.summary.counters
+    assert killed and c["failed/retarget"] > 0 and c["sent"] <= killed["sent"] + 1  # at most the one in flight
+    errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
+    assert len(errors) == 1 and errors[0].startswith("retarget: the retargeting process died")
+    # The recording went on: every frame the stand-in sent is in it, and it reads back whole.
+    assert len(read(run.out, topics.VR_RIGHT_HAND)) == 140
+    # No command after the death: the robot keeps its last target and the server's watchdog holds.
+    assert wait_until(lambda: sim_server.loop.at_rest(), 10)
+    sent = positions(run.out, topics.ROBOT_ARM_COMMAND)
+    assert len(sent) == c["sent"] and not (sent == 0).all(axis=1).any()
 
 
 def test_teleop_without_a_robot_is_one_sentence(tmp_path):
