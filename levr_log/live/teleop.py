@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from google.protobuf.message import Message
 
+from levr_log.live.worker import InlineRetarget, RetargetProcess
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.live.worker import InlineRetarget, RetargetProcess
 from levr_log.retarget import RetargetPipeline
 from levr_log.robot.client import InvalidTarget, RobotClient, RobotError, RobotRefused
 
