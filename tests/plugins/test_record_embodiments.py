@@ -4,6 +4,7 @@ stand-in Quest; the datasets load and carry that robot's joint names."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from levr_log.embodiment import load_embodiment
@@ -44,8 +45,6 @@ def test_lerobot_record_on_an_embodiment(tmp_path, name):
     assert {k for k in f if k.startswith("observation.images.")} == {
         "observation.images.overhead", "observation.images.third_person", "observation.images.wrist"}
     assert ds[0]["observation.images.wrist"].shape == (3, 120, 160)
-    import numpy as np
-
     actions = np.stack([ds[i]["action"].numpy() for i in range(len(ds))])
     assert np.isfinite(actions).all() and np.ptp(actions[:, :robot.arm_dof], axis=0).max() > 0.01  # the arm moved
     # The raw MCAP of each episode exists beside the dataset, for re-retargeting later.
