@@ -6,6 +6,7 @@ Every call comes from the control-loop thread, once per period.
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +30,26 @@ class Reading:
     hand_dq: np.ndarray
     hand_effort: np.ndarray
     t_ns: int  # backend clock of the sample (monotonic-like)
+
+
+class Pacer:
+    """A hardware backend's period on the host clock: `wait()` sleeps until the next period starts;
+    fallen far behind (a slow host or bus), it re-anchors instead of bursting to catch up."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.next = time.monotonic()
+
+    def reset(self) -> None:
+        self.next = time.monotonic()
+
+    def wait(self) -> None:
+        self.next += self.period_s
+        delay = self.next - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -0.1:
+            self.next = time.monotonic()
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import numpy as np
 
 from levr_log.errors import UserError
 from levr_log.models import franka
-from levr_log.robot.backends.base import Backend, BackendConfig, Reading, register_backend
+from levr_log.robot.backends.base import Backend, BackendConfig, Pacer, Reading, register_backend
 from levr_log.robot.limits import JointLimits, reference_arm_limits
 
 INSTALL_HINT = "pip install 'levr[franka]'"
@@ -61,8 +61,7 @@ class FrankaBackend(Backend):
         self.config = config or FrankaConfig()
         self._franky = import_franky()
         self._robot = None
-        self._period_s = 1.0 / self.rate_hz
-        self._next = 0.0
+        self._pacer = Pacer(1.0 / self.rate_hz)
         self._limits = reference_arm_limits()
         self._stopped = False
         self._target: np.ndarray | None = None
@@ -85,7 +84,7 @@ class FrankaBackend(Backend):
         except Exception as e:  # noqa: BLE001 — libfranka raises many types; the user needs one sentence
             raise UserError(f"cannot connect to the Franka at {self.config.robot_ip} ({e}); libfranka needs "
                             "a real-time kernel and, for a FER/Panda, the 0.9 series") from None
-        self._next = time.monotonic()
+        self._pacer.reset()
         return self.read()
 
     def apply_limits(self, arm: JointLimits) -> None:
@@ -163,12 +162,7 @@ class FrankaBackend(Backend):
         pass  # franky follows the targets given to set_arm_target
 
     def step(self) -> Reading:
-        self._next += self._period_s
-        delay = self._next - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        elif delay < -0.1:
-            self._next = time.monotonic()  # fell behind (a slow host): re-anchor, do not burst
+        self._pacer.wait()
         return self.read()
 
     def read(self) -> Reading:

@@ -31,7 +31,7 @@ from levr_log.embodiment.lerobot_units import (
     lerobot_arm,
 )
 from levr_log.errors import UserError
-from levr_log.robot.backends.base import Backend, BackendConfig, Reading, register_backend
+from levr_log.robot.backends.base import Backend, BackendConfig, Pacer, Reading, register_backend
 
 INSTALL_HINT = "pip install 'lerobot[feetech]'"
 RELATIVE_MARGIN = 2.0  # max_relative_target = this × the largest step Ruckig allows in one period
@@ -133,8 +133,7 @@ class LeRobotBackend(Backend):
         self._to_motor = np.array([joints.index(m) for m in motors])
         self._from_motor = np.array([motors.index(j) for j in joints])
         self.lerobot.config.max_relative_target = self._max_relative_target()
-        self._period_s = 1.0 / self.rate_hz
-        self._next = 0.0
+        self._pacer = Pacer(1.0 / self.rate_hz)
         self._goal: np.ndarray | None = None  # embodiment order, rad
         self._last: tuple[np.ndarray, int] | None = None
         self.sent = 0
@@ -180,7 +179,7 @@ class LeRobotBackend(Backend):
             raise
         except Exception as e:  # noqa: BLE001 — the bus raises many types; the user needs one sentence
             raise UserError(f"cannot connect to the {self.robot_type} ({type(e).__name__}: {e})") from None
-        self._next = time.monotonic()
+        self._pacer.reset()
         reading = self.read()
         self._goal = np.concatenate([reading.q, reading.hand_q])  # hold where the arm is
         return reading
@@ -189,12 +188,7 @@ class LeRobotBackend(Backend):
         self._goal = np.concatenate([q_arm, q_hand])
 
     def step(self) -> Reading:
-        self._next += self._period_s
-        delay = self._next - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        elif delay < -0.1:
-            self._next = time.monotonic()  # far behind (a slow bus): re-anchor rather than chase
+        self._pacer.wait()
         if self._goal is not None:
             units = self.units.rad_to_units(self._goal[self._to_motor])
             self.lerobot.send_action({f"{m}.pos": float(u) for m, u in zip(self.arm.motor_names, units, strict=True)})
