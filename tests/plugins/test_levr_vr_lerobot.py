@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -103,15 +101,25 @@ def test_bad_settings_are_one_sentence(calibration, monkeypatch, tmp_path):
     assert "--teleop.units=degrees is not auto" in error(LevrVRConfig(units="degrees"), ["x"])
 
 
-def test_a_lerobot_cli_shows_the_sentence_without_a_traceback(tmp_path):
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_LEROBOT_CALIBRATION": str(tmp_path)}
-    res = subprocess.run([str(Path(sys.executable).parent / "lerobot-teleoperate"), "--robot.type=so101_follower",
-                          f"--robot.port={PORT}", "--robot.id=ghost", "--teleop.type=levr_vr",
-                          "--teleop.embodiment=so101"], capture_output=True, text=True, env=env, timeout=300)
-    assert res.returncode != 0
-    assert "Traceback" not in res.stderr, res.stderr[-2000:]
-    last = res.stderr.strip().splitlines()[-1]
-    assert last.startswith("levr_vr: ") and "ghost.json: no such LeRobot calibration file" in last
+def test_lerobot_teleoperate_ends_with_the_sentence_not_a_traceback(tmp_path, monkeypatch, capsys):
+    """LeRobot's CLIs wrap a teleoperator's Exception into a ValueError with a traceback; levr_vr's
+    error is a SystemExit, which passes through and ends the process printing just its sentence."""
+    from lerobot.scripts import lerobot_teleoperate
+
+    monkeypatch.setattr(sys, "argv", ["lerobot-teleoperate", "--robot.type=so101_follower", f"--robot.port={PORT}",
+                                      "--robot.id=ghost", f"--robot.calibration_dir={tmp_path}",
+                                      "--teleop.type=levr_vr", "--teleop.embodiment=so101"])
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level  # LeRobot's init_logging replaces them
+    try:
+        with pytest.raises(SystemExit) as e:
+            lerobot_teleoperate.main()  # LeRobot's entry point: plugin discovery, parsing, teleoperate
+    finally:
+        root.handlers[:], root.level = handlers, level
+    assert isinstance(e.value, LevrVRError)
+    assert e.value.code == f"levr_vr: {tmp_path / 'ghost.json'}: no such LeRobot calibration file; make it with " \
+        "`lerobot-calibrate --robot.type=so101_follower --robot.port=PORT --robot.id=ID`"
+    assert "Traceback" not in capsys.readouterr().err
 
 
 def test_without_a_levr_server_it_holds_at_home_before_the_first_frame(calibration, tmp_path):

@@ -141,6 +141,7 @@ class _Segment:
         return None if t is None or t[1] is None else np.concatenate(t)
 
     def close(self, why: str) -> None:
+        self.teleop.close()  # sends nothing (send=False); takes any frame still being retargeted
         self.recorder.event(pb.SessionEvent.SESSION_STOP, text=why)
         self.recorder.close()
 
