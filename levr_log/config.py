@@ -55,8 +55,29 @@ def validate(model: type[BaseModel], data: Any, source: str, error: type[UserErr
         raise error(sentence(e, source, model)) from None
 
 
+OMIT_NONE = {"omit_none": True}  # `Field(None, json_schema_extra=OMIT_NONE)`: see `dump`
+
+
+def dump(model: BaseModel) -> dict:
+    """The resolved model as plain data. A field marked OMIT_NONE is left out while it is None, so
+    adding an optional feature (off by default) to a file format leaves every existing file's
+    hash — and the outputs recorded under it — as they were."""
+    data = model.model_dump(mode="json")
+    _omit(model, data)
+    return data
+
+
+def _omit(model: BaseModel, data: dict) -> None:
+    for name, f in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            _omit(value, data[name])
+        elif value is None and (f.json_schema_extra or {}).get("omit_none"):
+            data.pop(name, None)
+
+
 def canonical_json(model: BaseModel) -> str:
-    return json.dumps(model.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return json.dumps(dump(model), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def content_hash(model: BaseModel) -> str:

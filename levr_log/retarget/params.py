@@ -133,6 +133,24 @@ class GripperParams(_Strict):
         return self
 
 
+class OneEuroParams(_Strict):
+    """The One-Euro filter (Casiez et al., CHI 2012) on the hand's joint targets: a low-pass whose
+    cut-off rises with the speed, so a still hand loses its jitter and a fast one little lag."""
+
+    min_cutoff_hz: Positive = 2.0
+    beta: NonNegative = 10.0  # cut-off growth (Hz) per rad/s of filtered joint speed
+    d_cutoff_hz: Positive = 5.0  # of the speed estimate
+
+
+class PinchClosureParams(_Strict):
+    """After the DexPilot solve, each pinched thumb–finger pair is closed by a few Gauss–Newton
+    steps over the joints of those two fingers only (the others keep their solution): minimise
+    ‖tip_thumb − tip_finger‖² + weight_pose ‖q − q_dexpilot‖² (q in rad)."""
+
+    iterations: Annotated[int, Field(ge=1, le=20)] = 8
+    weight_pose: Annotated[float, Field(gt=0, le=1.0)] = 1e-6  # m²/rad²: a 1 cm gap outweighs 10 rad² of change
+
+
 class HandParams(_Strict):
     # Landmarks are scaled by this before the vectors are formed (the reference used 1.05).
     scale: Annotated[float, Field(gt=0, le=5)] = 1.05
@@ -159,9 +177,17 @@ class HandParams(_Strict):
     # Tighter than dex-retargeting's 1e-6: per frame never worse than it (see dexpilot.py).
     ftol_abs: Annotated[float, Field(gt=0, le=1e-2)] = 1e-8
     max_evaluations: Annotated[int, Field(ge=1, le=10_000)] = 200
-    # One EMA on the optimiser output: q̃ = α q + (1 − α) q̃_prev.
+    # One EMA on the optimiser output: q̃ = α q + (1 − α) q̃_prev (unless `one_euro` is set).
     filter_alpha: Annotated[float, Field(gt=0, le=1)] = 0.6
     limit_margin_rad: NonNegative = 0.01
+    # -- retargeting quality beyond DexPilot (docs/retargeting.md); each off while absent ----------
+    # Per-finger landmark scales, thumb first, on top of `scale` (one operator's calibration:
+    # `levr calibrate`); the paper's pinky heuristic is the special case of a longer little finger.
+    finger_scales: list[Annotated[float, Field(gt=0, le=5)]] | None = Field(None, json_schema_extra=config.OMIT_NONE)
+    pinch_closure: PinchClosureParams | None = Field(None, json_schema_extra=config.OMIT_NONE)
+    one_euro: OneEuroParams | None = Field(None, json_schema_extra=config.OMIT_NONE)
+    # Rate-limit the commanded joints to the hand's velocity and acceleration limits (the embodiment's).
+    within_limits: bool | None = Field(None, json_schema_extra=config.OMIT_NONE)
 
     @model_validator(mode="after")
     def _check(self) -> HandParams:
@@ -195,7 +221,7 @@ class RetargetParams(_Strict):
         """The resolved parameters as YAML (loading it gives the same hash)."""
         import yaml
 
-        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=True, default_flow_style=None)
+        return yaml.safe_dump(config.dump(self), sort_keys=True, default_flow_style=None)
 
 
 def shipped_params() -> list[Path]:
