@@ -12,7 +12,13 @@ Definitions:
 - pinch error: per thumb–finger pair, robot distance minus the intended distance (η1 while the
   pair is pinched, the human distance otherwise), mm; summarised as mean and p95 of |error|;
 - IK error: position (mm) and orientation (deg) error of the chosen arm solution, verified by FK;
-- branch switches: consecutive solved frames whose GeoFIK solution index differs.
+- branch switches: consecutive solved frames whose GeoFIK solution index differs;
+- pinch closure: the robot's thumb–finger distance while that pair is pinched (DexPilot's
+  projected state), median and p95 over pinched pair-frames, mm — what a grasp actually gets;
+- over the velocity limit: the fraction of frames in which some hand joint's commanded velocity
+  (finite difference) exceeds its limit (the embodiment's), when the limits are known;
+- jitter: RMS of the hand targets' second difference per frame (rad) — the high-frequency part
+  a robot would have to follow.
 """
 
 from __future__ import annotations
@@ -53,6 +59,10 @@ class SessionMetrics:
     hand_velocity_peak: float = 0.0
     hand_acceleration_peak: float = 0.0
     hand_jerk_peak: float = 0.0
+    pinch_closure_mm_median: float = 0.0
+    pinch_closure_mm_p95: float = 0.0
+    hand_over_velocity_limit_frac: float = 0.0
+    hand_jitter_rad: float = 0.0
     # Timing is measured, not derived from the file: None when unknown (e.g. read back).
     ms_per_frame: float | None = None
 
@@ -82,7 +92,9 @@ class SessionMetrics:
 class MetricsAccumulator:
     """Feed every (/retarget/arm, /retarget/hand) pair in order; `finish()` gives the summary."""
 
-    def __init__(self) -> None:
+    def __init__(self, hand_v_max: np.ndarray | None = None) -> None:
+        self._v_max = None if hand_v_max is None else np.asarray(hand_v_max, dtype=float)
+        self._closure: list[float] = []
         self._t: list[int] = []
         self._q_arm: list[list[float]] = []
         self._q_hand: list[list[float]] = []
@@ -102,6 +114,7 @@ class MetricsAccumulator:
                            hand.objective, hand.evaluations))
         if hand.hold == pb.HOLD_NONE:
             self._pinch.append(list(hand.pinch_error_mm))
+            self._closure.extend(d for d, on in zip(hand.pinch_distance_mm, hand.pinched, strict=False) if on)
         if compute_ns is not None:
             self._compute_ns += compute_ns
             self._timed = True
@@ -139,7 +152,18 @@ class MetricsAccumulator:
             m.pinch_error_mm_mean = float(pinch.mean())
             m.pinch_error_mm_p95 = float(np.percentile(pinch, 95))
         (m.arm_velocity_peak, m.arm_acceleration_peak, m.arm_jerk_peak) = _peaks(t, np.array(self._q_arm))
-        (m.hand_velocity_peak, m.hand_acceleration_peak, m.hand_jerk_peak) = _peaks(t, np.array(self._q_hand))
+        q_hand = np.array(self._q_hand)
+        (m.hand_velocity_peak, m.hand_acceleration_peak, m.hand_jerk_peak) = _peaks(t, q_hand)
+        if self._closure:
+            m.pinch_closure_mm_median = float(np.median(self._closure))
+            m.pinch_closure_mm_p95 = float(np.percentile(self._closure, 95))
+        if q_hand.ndim == 2 and q_hand.shape[1] and len(q_hand) > 2:
+            m.hand_jitter_rad = float(np.sqrt(np.mean(np.diff(q_hand, n=2, axis=0) ** 2)))
+            dt = np.diff(t)
+            ok = dt > 0
+            if self._v_max is not None and ok.any() and self._v_max.shape == (q_hand.shape[1],):
+                v = np.abs(np.diff(q_hand, axis=0)[ok] / dt[ok, None])
+                m.hand_over_velocity_limit_frac = float((v > self._v_max * (1 + 1e-6)).any(axis=1).mean())
         if self._timed:
             m.ms_per_frame = self._compute_ns / 1e6 / len(self._t)
         return m
@@ -193,7 +217,7 @@ def combine(metrics: list[SessionMetrics]) -> SessionMetrics:
             setattr(total, name, None if any(v is None for v in vals) else float(np.average(vals, weights=w)))
         elif name.endswith(("_max", "_peak", "_p95")):
             setattr(total, name, float(max(vals)))
-        elif name.endswith("_mean"):
+        elif name.endswith(("_mean", "_median", "_frac", "_rad")):  # medians: frame-weighted, approximate
             setattr(total, name, float(np.average(vals, weights=w)))
         else:
             setattr(total, name, type(value)(sum(vals)))

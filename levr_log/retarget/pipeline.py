@@ -109,7 +109,7 @@ class RetargetPipeline:
                 self._anchor = None  # the operator moved their hand while clutched
             arm, target = self._arm_step(msg)
             t1 = time.thread_time_ns()
-            hand = self._hand_step(msg)
+            hand = self._hand_step(msg, t_ns)
         t2 = time.thread_time_ns()
         return [
             (topics.RETARGET_ARM, self._arm_msg(arm, target, t_ns, t1 - t0)),
@@ -143,14 +143,14 @@ class RetargetPipeline:
             self._q_arm = sol.q
         return sol, target
 
-    def _hand_step(self, msg: pb.HandTracking) -> HandOutput:
+    def _hand_step(self, msg: pb.HandTracking, t_ns: int) -> HandOutput:
         n = len(msg.landmarks)
         if n == 0:
             return self.hand.hold(pb.HOLD_TRACKING_LOST)
         pts = np.array(msg.landmarks, dtype=float)
         if n != _N_LANDMARKS or not np.all(np.abs(pts) < _MAX_LANDMARK_M):  # wrist-local; NaN fails too
             return self.hand.hold(pb.HOLD_INVALID_INPUT)
-        return self.hand.step(pts.reshape(21, 3), msg.pinky_shifted)
+        return self.hand.step(pts.reshape(21, 3), msg.pinky_shifted, t_ns / 1e9)
 
     # -- outputs -----------------------------------------------------------------------------------
     def _arm_msg(self, s: ArmSolution, target, t_ns: int, compute_ns: int) -> pb.ArmRetarget:
@@ -175,4 +175,5 @@ class RetargetPipeline:
             hold=h.hold, source_log_time_ns=t_ns, objective=h.objective, evaluations=h.evaluations,
             fingertip_error_mm=h.fingertip_error_mm, pinch_error_mm=h.pinch_error_mm,
             projected_pairs=h.projected_pairs, limit_hits=h.limit_hits, compute_ns=compute_ns,
+            pinch_distance_mm=h.pinch_distance_mm, pinched=h.pinched,
         )

@@ -150,7 +150,7 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
         EMBODIMENT_METADATA: emb_meta,
     }
     pipeline = RetargetPipeline(params, robot)
-    acc = MetricsAccumulator()
+    acc = MetricsAccumulator(robot.ee_limits.v_max)
     tmp = out.with_name(f".{out.name}.partial")
     try:
         attachments = {PARAMS_ATTACHMENT: params.to_yaml().encode(), **emb_files}
@@ -220,7 +220,11 @@ def read_derived(path: str | os.PathLike[str]) -> tuple[dict[str, str], SessionM
         meta = f.metadata().get(DERIVED_METADATA, {})
         for m in f.messages([topics.RETARGET_ARM, topics.RETARGET_HAND]):
             (arm if m.topic == topics.RETARGET_ARM else hand)[m.msg.source_log_time_ns] = m.msg
-    acc = MetricsAccumulator()
+    try:
+        v_max = session_embodiment(path).ee_limits.v_max
+    except UserError:
+        v_max = None  # a derived file whose embodiment cannot be rebuilt: no velocity-limit figure
+    acc = MetricsAccumulator(v_max)
     for t in sorted(arm.keys() & hand.keys()):
         acc.add(arm[t], hand[t])
     return meta, acc.finish()

@@ -249,7 +249,7 @@ class ArmRetarget(_message.Message):
     def __init__(self, names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., target_position: _Optional[_Iterable[float]] = ..., target_quaternion: _Optional[_Iterable[float]] = ..., position_error_mm: _Optional[float] = ..., orientation_error_deg: _Optional[float] = ..., q7: _Optional[float] = ..., manipulability: _Optional[float] = ..., objective: _Optional[float] = ..., branch: _Optional[int] = ..., limit_hits: _Optional[int] = ..., clamped: bool = ..., grid_search: bool = ..., compute_ns: _Optional[int] = ...) -> None: ...
 
 class HandRetarget(_message.Message):
-    __slots__ = ("side", "names", "position", "raw_position", "hold", "source_log_time_ns", "objective", "evaluations", "fingertip_error_mm", "pinch_error_mm", "projected_pairs", "limit_hits", "compute_ns")
+    __slots__ = ("side", "names", "position", "raw_position", "hold", "source_log_time_ns", "objective", "evaluations", "fingertip_error_mm", "pinch_error_mm", "projected_pairs", "limit_hits", "compute_ns", "pinch_distance_mm", "pinched")
     SIDE_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -263,6 +263,8 @@ class HandRetarget(_message.Message):
     PROJECTED_PAIRS_FIELD_NUMBER: _ClassVar[int]
     LIMIT_HITS_FIELD_NUMBER: _ClassVar[int]
     COMPUTE_NS_FIELD_NUMBER: _ClassVar[int]
+    PINCH_DISTANCE_MM_FIELD_NUMBER: _ClassVar[int]
+    PINCHED_FIELD_NUMBER: _ClassVar[int]
     side: Side
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -276,7 +278,9 @@ class HandRetarget(_message.Message):
     projected_pairs: int
     limit_hits: int
     compute_ns: int
-    def __init__(self, side: _Optional[_Union[Side, str]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., raw_position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., objective: _Optional[float] = ..., evaluations: _Optional[int] = ..., fingertip_error_mm: _Optional[float] = ..., pinch_error_mm: _Optional[_Iterable[float]] = ..., projected_pairs: _Optional[int] = ..., limit_hits: _Optional[int] = ..., compute_ns: _Optional[int] = ...) -> None: ...
+    pinch_distance_mm: _containers.RepeatedScalarFieldContainer[float]
+    pinched: _containers.RepeatedScalarFieldContainer[bool]
+    def __init__(self, side: _Optional[_Union[Side, str]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., raw_position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., objective: _Optional[float] = ..., evaluations: _Optional[int] = ..., fingertip_error_mm: _Optional[float] = ..., pinch_error_mm: _Optional[_Iterable[float]] = ..., projected_pairs: _Optional[int] = ..., limit_hits: _Optional[int] = ..., compute_ns: _Optional[int] = ..., pinch_distance_mm: _Optional[_Iterable[float]] = ..., pinched: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class SessionEvent(_message.Message):
     __slots__ = ("kind", "text", "source", "values")
