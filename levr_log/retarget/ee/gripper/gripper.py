@@ -35,7 +35,7 @@ class GripperBranch:
     def reset(self) -> None:
         self._q: np.ndarray | None = None
 
-    def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool) -> HandOutput:
+    def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool, t_s: float = 0.0) -> HandOutput:
         P = preprocess(landmarks_unity, side=self.side, scale=self.hand.scale, wrist_frame=self.hand.wrist_frame,
                        pinky=None)
         d = float(np.linalg.norm(P[THUMB_TIP] - P[INDEX_TIP]))

@@ -27,7 +27,8 @@ from levr_log.embodiment import Robot
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget.ee.hand.dexpilot import DexPilotSolver, VectorSet
 from levr_log.retarget.ee.hand.kinematics import HandKinematics
-from levr_log.retarget.params import HandParams
+from levr_log.retarget.ee.hand.quality import OneEuro, RateLimiter, close_pinches, scale_fingers
+from levr_log.retarget.params import HandParams, ParamsError
 
 # MediaPipe indices of the wrist and the fingertips (thumb, index, middle, ring, little).
 WRIST = 0
@@ -144,6 +145,8 @@ class HandOutput:
     pinch_error_mm: tuple[float, ...] = ()  # thumb–each finger: robot − intended distance
     projected_pairs: int = 0
     limit_hits: int = 0
+    pinch_distance_mm: tuple[float, ...] = ()  # robot thumb–each finger distance
+    pinched: tuple[bool, ...] = ()  # which of those pairs are pinched (projected)
 
 
 class HandBranch:
@@ -172,10 +175,24 @@ class HandBranch:
         self._scale = p.scale * robot.hand.hand_scale
         self._pinky = (tuple(p.pinky_extension_range_m), tuple(p.pinky_gamma_range))
         self._home = np.asarray(robot.home_ee, dtype=float)
+        self._human_tips = tuple(t.human_tips) if t.kind == "dexpilot" else ()
+        self._finger_scales = None
+        if p.finger_scales is not None:
+            if t.kind != "dexpilot" or len(p.finger_scales) != len(t.human_tips):
+                raise ParamsError(f"hand.finger_scales has {len(p.finger_scales)} values, but {robot.name}'s hand "
+                                  f"matches {len(t.human_tips) if t.kind == 'dexpilot' else 'no'} fingers by DexPilot")
+            self._finger_scales = np.asarray(p.finger_scales, dtype=float)
+        e = p.one_euro
+        self._one_euro = OneEuro(e.min_cutoff_hz, e.beta, e.d_cutoff_hz) if e is not None else None
+        lim, order = robot.ee_limits, self.model.from_ee
+        self._limiter = RateLimiter(lim.v_max[order], lim.a_max[order]) if p.within_limits else None
         self.reset()
 
     def reset(self) -> None:
         self.solver.reset()
+        for f in (self._one_euro, self._limiter):
+            if f is not None:
+                f.reset()
         self._q_filt: np.ndarray | None = None  # solver order
         self._q_raw: np.ndarray | None = None
 
@@ -183,28 +200,42 @@ class HandBranch:
         mode = self.p.pinky_compensation
         return self._pinky if mode == "on" or (mode == "auto" and pinky_shifted) else None
 
-    def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool) -> HandOutput:
+    def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool, t_s: float = 0.0) -> HandOutput:
+        """`t_s`: the frame's time (its log time), for the time-aware filters."""
         P = preprocess(landmarks_unity, side=self.side, scale=self._scale, wrist_frame=self.p.wrist_frame,
                        pinky=self._pinky_for(pinky_shifted))
+        if self._finger_scales is not None:
+            P = scale_fingers(P, self._human_tips, self._finger_scales)
         v_human = human_vectors(P, self.human_origin, self.human_task)
         res = self.solver.solve(v_human)
         if not res.ok:
             return self.hold(pb.HOLD_OPTIMIZER_FAILED)
-        a = self.p.filter_alpha
-        q_filt = res.q.copy() if self._q_filt is None else a * res.q + (1.0 - a) * self._q_filt
+        proj = self.solver.references.projected
+        nt = self._n_thumb
+        q = res.q
+        c = self.p.pinch_closure
+        if c is not None and proj[:nt].any():
+            m = self.model
+            q = close_pinches(q, proj[:nt], m.tips_and_jacobians, m.lower, m.upper, c.iterations, c.weight_pose)
+        if self._one_euro is not None:
+            q_filt = self._one_euro(q, t_s)
+        else:
+            a = self.p.filter_alpha
+            q_filt = q.copy() if self._q_filt is None else a * q + (1.0 - a) * self._q_filt
+        if self._limiter is not None:
+            q_filt = self._limiter(q_filt, t_s)
         self._q_filt, self._q_raw = q_filt, res.q
         # Quality of what is commanded (the filtered pose), against what the human did.
         V = self.solver.objective.robot_vectors(q_filt)
         err = np.sqrt(((V - v_human) ** 2).sum(axis=1))
-        proj = self.solver.references.projected
-        nt = self._n_thumb
         d_robot = np.sqrt((V[:nt] ** 2).sum(axis=1))
         d_target = np.where(proj[:nt], self.p.eta1_m, np.sqrt((v_human[:nt] ** 2).sum(axis=1)))
         m = self.p.limit_margin_rad
         hits = int(((q_filt - self.model.lower < m) | (self.model.upper - q_filt < m)).sum())
         to_ee = self.model.to_ee
         return HandOutput(q_filt[to_ee], res.q[to_ee], pb.HOLD_NONE, res.objective, res.evaluations,
-                          float(err.mean()) * 1e3, tuple((d_robot - d_target) * 1e3), int(proj.sum()), hits)
+                          float(err.mean()) * 1e3, tuple((d_robot - d_target) * 1e3), int(proj.sum()), hits,
+                          tuple(d_robot * 1e3), tuple(bool(b) for b in proj[:nt]))
 
     def hold(self, reason: int) -> HandOutput:
         """Repeat the last targets (the hand's home pose before the first frame) — never zeros."""
