@@ -311,6 +311,39 @@ def sim_quest(
 
 
 @app.command()
+def calibrate(
+    session: Annotated[Path, typer.Argument(help="A session with the operator's hand open and flat somewhere in it.")],
+    out: Annotated[Path, typer.Option(help="The parameter file to write (the base set plus hand.finger_scales).")],
+    params: Annotated[str | None, typer.Option("--params", "-p", help="The base parameter set (default: the embodiment's own).")] = None,
+    start: Annotated[float | None, typer.Option(help="Window start, seconds from the session's first frame.")] = None,
+    end: Annotated[float | None, typer.Option(help="Window end, seconds from the session's first frame.")] = None,
+    embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot hand to calibrate for (default: the session's).")] = None,
+) -> None:
+    """Calibrate the retargeting to one operator's hand: per-finger scales from the straightest
+    (open, flat hand) frames of a window, written as a parameter file for `levr retarget --params`
+    and `levr teleop --params` — old sessions re-retarget with it too.
+
+    Example: levr calibrate warmup.mcap --start 0 --end 3 --out alice.yaml
+    Example: levr retarget old_session.mcap --params alice.yaml
+    """
+    from levr_log.embodiment.session import embodiment_arg
+    from levr_log.retarget import load_params
+    from levr_log.retarget.calibrate import calibrate as run_calibration
+    from levr_log.ui import console
+
+    if out.exists():
+        raise UserError(f"{out}: exists; choose another --out (a calibration is never overwritten)")
+    robot = embodiment_arg(embodiment, session)
+    base = load_params(params or robot.spec.params)
+    cal = run_calibration(session, base, robot, start, end)
+    out.write_text(cal.params.to_yaml(), encoding="utf-8")
+    fingers = ", ".join(f"{h * 1e3:.0f}→{r * 1e3:.0f} mm ×{s:.3f}" for h, r, s in
+                        zip(cal.human_lengths_m, cal.robot_lengths_m, cal.finger_scales, strict=True))
+    console.print(f"calibrated on {cal.frames_used} frames (thumb first, wrist → tip, human → robot): {fingers}", soft_wrap=True)
+    console.print(f"wrote {out} (params {cal.params.name}, hash {cal.params.hash[:12]})")
+
+
+@app.command()
 def retarget(
     sessions: Annotated[list[Path], typer.Argument(help="Session MCAP files to (re-)retarget.")],
     params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set (xhand_franka, xhand_franka_smooth, default, so101). Default: the embodiment's own set.")] = None,
