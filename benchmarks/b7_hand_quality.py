@@ -42,7 +42,7 @@ def run(session: Path, params, robot) -> tuple[dict, float]:
 
     pipe = RetargetPipeline(params, robot)
     acc = MetricsAccumulator(robot.ee_limits.v_max)
-    raw, cmd = [], []
+    raw, cmd, per_finger = [], [], None
     t0 = time.process_time()
     with LogFile(session) as f:
         for m in f.messages([topics.VR_RIGHT_HAND]):
@@ -50,10 +50,15 @@ def run(session: Path, params, robot) -> tuple[dict, float]:
             acc.add(outs[topics.RETARGET_ARM], outs[topics.RETARGET_HAND])
             h = outs[topics.RETARGET_HAND]
             raw.append(list(h.raw_position))
+            per_finger = per_finger or [[] for _ in h.pinched]
+            for k, (d, on) in enumerate(zip(h.pinch_distance_mm, h.pinched, strict=True)):
+                if on:
+                    per_finger[k].append(d)
             cmd.append(list(h.position))
     ms = (time.process_time() - t0) * 1e3 / max(1, len(cmd))
     m = acc.finish()
-    return {"closure_median_mm": m.pinch_closure_mm_median, "closure_p95_mm": m.pinch_closure_mm_p95,
+    return {"closure_median_mm": m.pinch_closure_mm_median,
+            "closure_median_mm_by_finger": [float(np.median(x)) if x else None for x in per_finger or []], "closure_p95_mm": m.pinch_closure_mm_p95,
             "fingertip_error_mm": m.fingertip_error_mm_mean, "over_velocity_limit_frac": m.hand_over_velocity_limit_frac,
             "jitter_rad": m.hand_jitter_rad, "velocity_peak_rad_s": m.hand_velocity_peak,
             "delay_frames": delay_frames(np.array(raw), np.array(cmd), robot.ee_limits.v_max),
@@ -95,7 +100,8 @@ def main() -> None:
                     r, _ = run(session, params, robot)
                     emit(operator_hand_scale=s, params=name, calibrated=calibrated, **r)
                     lines.append(f"B7 hand ×{s:.2f} {name}{' +calibration' if calibrated else ''}: closure "
-                                 f"{r['closure_median_mm']:.1f} mm median (p95 {r['closure_p95_mm']:.1f}), fingertip error "
+                                 f"{r['closure_median_mm']:.1f} mm median (p95 {r['closure_p95_mm']:.1f}; by finger "
+                                 f"{'/'.join(f'{x:.1f}' for x in r['closure_median_mm_by_finger'])}), fingertip error "
                                  f"{r['fingertip_error_mm']:.1f} mm, {100 * (1 - r['over_velocity_limit_frac']):.1f} % of frames "
                                  f"within the velocity limits (peak {r['velocity_peak_rad_s']:.1f} rad/s), jitter "
                                  f"{r['jitter_rad']:.4f} rad, delay {r['delay_frames']:.0f} frames, {r['ms_per_frame']:.2f} ms/frame")

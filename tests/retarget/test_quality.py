@@ -176,3 +176,22 @@ def test_an_old_session_re_retargets_with_a_calibration_made_later(tmp_path, ope
     again = subprocess.run([*LEVR, "calibrate", str(old), "--out", str(out), "--embodiment", "franka_xhand"],
                            capture_output=True, text=True, timeout=300)
     assert again.returncode != 0 and "never overwritten" in again.stderr and len(again.stderr.strip().splitlines()) == 1
+
+
+def test_release_has_hysteresis_so_a_hand_hovering_at_the_threshold_does_not_chatter():
+    from levr_log.retarget.ee.hand.dexpilot import AdaptiveReferences, VectorSet
+
+    vs = VectorSet.dexpilot(5)
+    rng = np.random.default_rng(1)
+    toggles = {}
+    for name in ("xhand_franka", "xhand_franka_v2"):
+        refs = AdaptiveReferences(load_params(name).hand, vs)
+        state, n = False, 0
+        for _ in range(700):  # 10 s of a thumb–index gap hovering at 3 cm with 2 mm tracking noise
+            v = np.tile([0.0, 0.0, 0.1], (vs.n_vectors, 1))
+            v[0] = [0.03 + rng.normal(0, 0.002), 0.0, 0.0]
+            refs.update(v)
+            n += bool(refs.projected[0]) != state
+            state = bool(refs.projected[0])
+        toggles[name] = n
+    assert toggles["xhand_franka_v2"] * 20 < toggles["xhand_franka"]
