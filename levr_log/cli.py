@@ -346,7 +346,7 @@ def calibrate(
 @app.command()
 def retarget(
     sessions: Annotated[list[Path], typer.Argument(help="Session MCAP files to (re-)retarget.")],
-    params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set (xhand_franka, xhand_franka_smooth, default, so101). Default: the embodiment's own set.")] = None,
+    params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set (xhand_franka, xhand_franka_v2, xhand_franka_smooth, default, so101). Default: the embodiment's own set.")] = None,
     compare: Annotated[tuple[str, str] | None, typer.Option(help="Two parameter sets (files or shipped names): run both, print their metrics side by side.")] = None,
     out: Annotated[Path | None, typer.Option(help="Directory for the derived files (default: next to each session).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sessions retargeted in parallel (processes).")] = 1,
