@@ -108,7 +108,11 @@ def _teleop(cfg: TeleopConfig, client: RobotClient, robot: Robot, params, on_rea
     cap_cfg = capture_config(out=cfg.out, task=cfg.task, cameras=cfg.cameras, sim_cameras=cfg.sim_cameras,
                              robot=cfg.robot, duration_s=cfg.duration_s, tcp_port=q.tcp_port, udp_port=q.udp_port,
                              bind=q.bind, pinky_shifted=q.pinky_shifted, embodiment=robot)
-    teleop = Teleop(RetargetPipeline(params, robot), client, process=cfg.retarget_process)
+    try:
+        teleop = Teleop(RetargetPipeline(params, robot), client, process=cfg.retarget_process)
+    except BaseException:
+        client.close()
+        raise
     cap = Capture(cap_cfg, tap=teleop.tap)
     teleop.capture = cap
     key = ClutchKey(teleop.toggle_key_clutch) if cfg.key_clutch else None
@@ -118,6 +122,7 @@ def _teleop(cfg: TeleopConfig, client: RobotClient, robot: Robot, params, on_rea
         cap.start()
     except BaseException:
         cap.abort()
+        teleop.close()
         client.close()
         raise
     rec = cap.recorder
