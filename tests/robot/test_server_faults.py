@@ -320,7 +320,7 @@ def test_move_to_start_is_slow_and_replies_on_arrival(tmp_path):
 @pytest.mark.parametrize(("args", "hint"), [
     (["--backend", "franka", "--robot-ip", "127.0.0.1"], "cannot connect to the Franka at 127.0.0.1"),
     (["--backend", "xhand"], "install RobotEra's xhand_controller wheel"),
-    (["--backend", "ur5"], "unknown robot backend 'ur5'; choose one of franka, sim, xhand"),
+    (["--backend", "ur5"], "unknown robot backend 'ur5'; choose one of franka, lerobot, sim, xhand"),
 ])
 def test_unusable_backend_is_one_sentence(args, hint):
     r = subprocess.run([sys.executable, "-m", "levr_log.cli", "serve-robot", *args, "--port", "0"],
