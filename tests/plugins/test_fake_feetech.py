@@ -9,22 +9,14 @@ from lerobot.motors.feetech import FeetechMotorsBus
 from lerobot.robots.so_follower import SO101Follower, SO101FollowerConfig
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from tests.fixtures.feetech import (
-    SO101_MOTORS,
-    FakeFeetechArm,
-    fake_feetech_port,
-    so101_calibration,
-    write_calibration,
-)
+from tests.fixtures.feetech import SO101_MOTORS, FakeFeetechArm, calibrated_so101, fake_feetech_port
 
 PORT = "/dev/levr-fake-so101"
 
 
 @pytest.fixture
 def calibrated(monkeypatch, tmp_path):
-    cal = so101_calibration(seed=3)
-    write_calibration(tmp_path / "cal" / "arm.json", cal)
-    with fake_feetech_port(monkeypatch, FakeFeetechArm(PORT, SO101_MOTORS, cal)) as arm:
+    with calibrated_so101(monkeypatch, tmp_path / "cal", PORT) as (arm, cal):
         yield arm, cal, tmp_path / "cal"
 
 

@@ -13,13 +13,7 @@ from levr_log.errors import UserError
 from levr_log.log import topics
 from levr_log.retarget import load_params, retarget_session
 from levr_log.robot import build_server
-from tests.fixtures.feetech import (
-    SO101_MOTORS,
-    FakeFeetechArm,
-    fake_feetech_port,
-    so101_calibration,
-    write_calibration,
-)
+from tests.fixtures.feetech import SO101_MOTORS, calibrated_so101
 from tests.live.helpers import assert_accounted, read, run_live
 from tests.live.test_any_embodiment import reach_and_pinch
 from tests.live.test_teleop import assert_commands_are_outputs
@@ -30,11 +24,9 @@ PORT = "/dev/ttyFAKE0"
 @pytest.fixture
 def so101(tmp_path, monkeypatch):
     """A calibrated SO-101 on the fake port; its robot config file for levr."""
-    cal = so101_calibration(seed=3)
-    write_calibration(tmp_path / "calib" / "arm1.json", cal)
     cfg = tmp_path / "so101.yaml"
     cfg.write_text(f"port: {PORT}\nid: arm1\ncalibration_dir: {tmp_path / 'calib'}\nuse_degrees: true\n")
-    with fake_feetech_port(monkeypatch, FakeFeetechArm(PORT, SO101_MOTORS, calibration=cal)) as arm:
+    with calibrated_so101(monkeypatch, tmp_path / "calib", PORT, robot_id="arm1") as (arm, cal):
         yield arm, cal, cfg
 
 
