@@ -112,3 +112,14 @@ def test_max_relative_target_is_set_below_ruckig(tmp_path, so101):
         assert server.info.embodiment == "so101" and server.info.rate_hz == 50.0
     finally:
         server.close()
+
+
+def test_a_tighter_max_relative_target_of_the_users_is_kept(tmp_path, so101):
+    _, _, cfg = so101
+    cfg.write_text(cfg.read_text() + "max_relative_target: {shoulder_pan: 0.5}\n")
+    server = build_server("lerobot", port=0, embodiment="so101", robot_config=str(cfg))
+    try:
+        limit = server.loop.backend.lerobot.config.max_relative_target
+        assert limit["shoulder_pan"] == 0.5 and limit["elbow_flex"] > 0.5  # the others keep levr's
+    finally:
+        server.close()

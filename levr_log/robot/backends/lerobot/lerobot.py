@@ -132,7 +132,12 @@ class LeRobotBackend(Backend):
         motors = self.arm.motor_names
         self._to_motor = np.array([joints.index(m) for m in motors])
         self._from_motor = np.array([motors.index(j) for j in joints])
-        self.lerobot.config.max_relative_target = self._max_relative_target()
+        # levr's net under Ruckig, or the user's own where it is tighter (a number or per motor).
+        ours, theirs = self._max_relative_target(), self.lerobot.config.max_relative_target
+        if theirs is not None:
+            per_motor = theirs if isinstance(theirs, dict) else dict.fromkeys(ours, theirs)
+            ours = {m: min(v, float(per_motor.get(m, v))) for m, v in ours.items()}
+        self.lerobot.config.max_relative_target = ours
         self._pacer = Pacer(1.0 / self.rate_hz)
         self._goal: np.ndarray | None = None  # embodiment order, rad
         self._last: tuple[np.ndarray, int] | None = None
