@@ -83,7 +83,9 @@ def test_setpoints_and_motion_stay_within_limits(tmp_path):
     a_m = np.diff(dq_m, axis=0) / DT
     assert (np.abs(dq_m) <= arm.v_max * 1.05).all()
     assert (np.abs(a_m) <= arm.a_max * 1.10).all()
-    assert np.abs(q_m - q_sp).max() < 5e-3  # tracking error of the sim servos (rad)
+    # Tracking error of the sim servos (rad): ~3 mrad; how hard Ruckig pushes depends on the ticks the
+    # targets arrive at, which a busy machine shifts (5.4 mrad seen beside two CPU hogs).
+    assert np.abs(q_m - q_sp).max() < 1e-2
     # The hand's setpoints keep the hand limits.
     _, h_sp, _ = data[topics.ROBOT_HAND_SETPOINT]
     hv, ha, hj = derivatives(h_sp)
