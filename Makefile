@@ -35,7 +35,7 @@ demo: $(STAMP)
 	$(VENV)/bin/levr demo --out demo_out
 
 test: $(STAMP) chromium
-	@echo "==> [3/3] the test suite (about 17 minutes on 2 cores; the slowest tests run real LeRobot CLIs)"
+	@echo "==> [3/3] the test suite (about 16 minutes on 2 cores; the slowest tests run real LeRobot CLIs)"
 	$(PY) -m pytest -q
 
 # Both commands beside two CPU hogs: what a slower, busier machine of this kind does to them.
