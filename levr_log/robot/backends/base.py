@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from levr_log.embodiment import Robot
 from levr_log.errors import UserError
 from levr_log.robot.limits import JointLimits
 
@@ -122,6 +123,27 @@ class Backend(ABC):
 
     def close(self) -> None:  # noqa: B027 — most backends have nothing to release
         pass
+
+
+class EmbodiedBackend(Backend):
+    """A backend whose joints, limits and name are an embodiment's (`self.robot`)."""
+
+    robot: Robot
+
+    @property
+    def embodiment_name(self) -> str:
+        return self.robot.name
+
+    @property
+    def hand_dof(self) -> int:
+        return self.robot.ee_dof
+
+    @property
+    def arm_dof(self) -> int:
+        return self.robot.arm_dof
+
+    def limits(self) -> tuple[JointLimits, JointLimits]:
+        return self.robot.arm_limits, self.robot.ee_limits
 
 
 _REGISTRY: dict[str, tuple[type[BackendConfig], Callable[[BackendConfig], Backend]]] = {}

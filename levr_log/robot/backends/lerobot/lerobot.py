@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from levr_log import config as levr_config
-from levr_log.embodiment import JointLimits, Robot, load_embodiment
+from levr_log.embodiment import Robot, load_embodiment
 from levr_log.embodiment.lerobot_units import (
     LeRobotUnits,
     MotorCalibration,
@@ -31,7 +31,7 @@ from levr_log.embodiment.lerobot_units import (
     lerobot_arm,
 )
 from levr_log.errors import UserError
-from levr_log.robot.backends.base import Backend, BackendConfig, Pacer, Reading, register_backend
+from levr_log.robot.backends.base import BackendConfig, EmbodiedBackend, Pacer, Reading, register_backend
 
 INSTALL_HINT = "pip install 'lerobot[feetech]'"
 RELATIVE_MARGIN = 2.0  # max_relative_target = this × the largest step Ruckig allows in one period
@@ -93,14 +93,14 @@ def make_lerobot_robot(robot_type: str, module: str, fields: dict, source: str):
 
 
 @register_backend(LeRobotBackendConfig)
-class LeRobotBackend(Backend):
+class LeRobotBackend(EmbodiedBackend):
     effort_unit = "lerobot"  # no effort is read: the hand_effort channel stays zero
 
     def __init__(self, config: LeRobotBackendConfig | None = None, robot: Robot | None = None) -> None:
         self.config = config or LeRobotBackendConfig()
         cfg = self.config
-        self.embodiment = robot if robot is not None else load_embodiment(cfg.embodiment)
-        e = self.embodiment
+        self.robot = robot if robot is not None else load_embodiment(cfg.embodiment)
+        e = self.robot
         self.robot_type = cfg.robot_type or e.spec.robot_type
         self.arm = lerobot_arm(self.robot_type)
         joints = e.arm_joints + e.ee_joints
@@ -143,25 +143,10 @@ class LeRobotBackend(Backend):
         self._last: tuple[np.ndarray, int] | None = None
         self.sent = 0
 
-    @property
-    def embodiment_name(self) -> str:
-        return self.embodiment.name
-
-    @property
-    def hand_dof(self) -> int:
-        return self.embodiment.ee_dof
-
-    @property
-    def arm_dof(self) -> int:
-        return self.embodiment.arm_dof
-
-    def limits(self) -> tuple[JointLimits, JointLimits]:
-        return self.embodiment.arm_limits, self.embodiment.ee_limits
-
     def _max_relative_target(self) -> dict[str, float]:
         """Per motor, in the arm's units: RELATIVE_MARGIN × one period at the joint's top speed,
         measured around home (the maps are linear, so anywhere gives the same step)."""
-        e = self.embodiment
+        e = self.robot
         v = np.concatenate([e.arm_limits.v_max, e.ee_limits.v_max])[self._to_motor]
         home = np.concatenate([e.home_arm, e.home_ee])[self._to_motor]
         lo, hi = np.concatenate([e.arm_limits.q_min, e.ee_limits.q_min]), np.concatenate([e.arm_limits.q_max, e.ee_limits.q_max])
@@ -205,13 +190,13 @@ class LeRobotBackend(Backend):
         units = np.array([float(obs[f"{m}.pos"]) for m in self.arm.motor_names])
         q_all = self.units.units_to_rad(units)[self._from_motor]
         now = time.monotonic_ns()
-        na = self.embodiment.arm_dof
+        na = self.robot.arm_dof
         q, qh = q_all[:na], q_all[na:]
         dq_all = np.zeros_like(q_all)
         if self._last is not None and now > self._last[1]:
             dq_all = (q_all - self._last[0]) / ((now - self._last[1]) / 1e9)
         self._last = (q_all, now)
-        return Reading(q=q, dq=dq_all[:na], tau=np.zeros(na), T_base_ee=self.embodiment.T_base_flange(q),
+        return Reading(q=q, dq=dq_all[:na], tau=np.zeros(na), T_base_ee=self.robot.T_base_flange(q),
                        hand_q=qh, hand_dq=dq_all[na:], hand_effort=np.zeros(len(qh)), t_ns=now)
 
     def close(self) -> None:

@@ -17,10 +17,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from levr_log.embodiment import DEFAULT, JointLimits, Robot, load_embodiment
+from levr_log.embodiment import DEFAULT, Robot, load_embodiment
 from levr_log.embodiment.sim import scene_xml
 from levr_log.errors import UserError
-from levr_log.robot.backends.base import Backend, BackendConfig, Reading, register_backend
+from levr_log.robot.backends.base import BackendConfig, EmbodiedBackend, Reading, register_backend
 
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -41,7 +41,7 @@ class SimConfig(BackendConfig):
 
 
 @register_backend(SimConfig)
-class SimBackend(Backend):
+class SimBackend(EmbodiedBackend):
     simulated = True
 
     def __init__(self, config: SimConfig | None = None, robot: Robot | None = None) -> None:
@@ -78,21 +78,6 @@ class SimBackend(Backend):
         self._arm_qadr, self._arm_dadr, self._hand_qadr, self._hand_dadr, self._arm_act, self._hand_act = (
             _as_slice(a) for a in (self._arm_qadr, self._arm_dadr, self._hand_qadr, self._hand_dadr,
                                    self._arm_act, self._hand_act))
-
-    @property
-    def embodiment_name(self) -> str:
-        return self.robot.name
-
-    @property
-    def hand_dof(self) -> int:
-        return self.robot.ee_dof
-
-    @property
-    def arm_dof(self) -> int:
-        return self.robot.arm_dof
-
-    def limits(self) -> tuple[JointLimits, JointLimits]:
-        return self.robot.arm_limits, self.robot.ee_limits
 
     def start(self) -> Reading:
         m, d = self.model, self.data
