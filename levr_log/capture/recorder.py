@@ -139,11 +139,17 @@ class Recorder:
 
     def write_robot_description(self, urdf: str) -> None:
         assert self._writer is not None, "start() the recorder first"
-        self._writer.write_robot_description(urdf, self.clock.now_log_ns())
+        try:
+            self._writer.write_robot_description(urdf, self.clock.now_log_ns())
+        except OSError as e:  # the disk failed: the capture loop sees `error` and stops
+            self.error = self.error or e
 
     def add_metadata(self, name: str, record: Mapping[str, str]) -> None:
         assert self._writer is not None, "start() the recorder first"
-        self._writer.add_metadata(name, record)
+        try:
+            self._writer.add_metadata(name, record)
+        except OSError as e:
+            self.error = self.error or e
 
     def add_counters(self, provider: Callable[[], Mapping[str, int]]) -> None:
         """Counters of a producer (rejects, source drops) to include in every /capture/stats."""

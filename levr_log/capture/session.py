@@ -22,6 +22,7 @@ from google.protobuf.message import Message
 from levr_log.capture.cameras import CODECS, RAW, CameraConfig, CameraRunner, parse_camera_spec
 from levr_log.capture.quest import QuestServer, QuestServerConfig, adb_reverse
 from levr_log.capture.quest.pairing import DIALECT_ENUM
+from levr_log.capture.quest.server import parse_allow
 from levr_log.capture.recorder import Recorder, RecorderSummary
 from levr_log.capture.robot_state import RobotStateConfig, RobotStateSource
 from levr_log.embodiment import Robot, load_embodiment
@@ -364,6 +365,7 @@ def capture_config(
     pinky_shifted: bool | None = None,
     image_codec: str = RAW,
     embodiment: Robot | None = None,
+    allow: list[str] | None = None,
 ) -> CaptureConfig:
     """The config `levr capture`'s options describe (camera specs parsed, names unique)."""
     views: list[View] = scene_views() if sim_cameras else []
@@ -382,7 +384,8 @@ def capture_config(
     for flag, port in (("--tcp-port", tcp_port), ("--udp-port", udp_port)):
         if port is not None and not 0 <= port < 65536:
             raise UserError(f"{flag} must be between 0 and 65535, not {port}")
-    quest = QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=udp_port, pinky_shifted=pinky_shifted)
+    quest = QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=udp_port, pinky_shifted=pinky_shifted,
+                              allow=parse_allow(allow))
     return CaptureConfig(out=Path(out), task=task, cameras=specs, sim_views=views, robot=robot, duration_s=duration_s,
                          quest=quest,
                          adb_reverse=adb, image_codec=image_codec, embodiment=embodiment)

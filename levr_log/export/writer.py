@@ -10,7 +10,9 @@ before every frame; the final validation still counts every video's frames.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
+import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -126,7 +128,22 @@ def _write_episodes(ds, job: ShardJob, preset, progress: ProgressFn | None) -> N
             ds.add_frame(frame)
             if progress and (k % 15 == 0 or k == plan.n - 1):
                 progress(label, k + 1, plan.n)
-        ds.save_episode()
+        try:
+            ds.save_episode()
+        except RuntimeError as e:
+            disk = _disk_error(e)
+            if disk is None:
+                raise
+            raise disk from e
+
+
+def _disk_error(e: RuntimeError) -> OSError | None:
+    """LeRobot's encoder threads report their OSError as text in a RuntimeError: a full disk or a file
+    too large becomes an OSError again, so the export says so in one sentence."""
+    m = re.search(r"\[Errno (\d+)\] ([^:'\]]+)", str(e))
+    if m and int(m.group(1)) in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+        return OSError(int(m.group(1)), m.group(2).strip())
+    return None
 
 
 def _tick_frames(job: ShardJob, plan: EpisodePlan):
@@ -157,7 +174,10 @@ def _wait_for_room(ds, key: str, limit: int) -> None:
     q = queues.get(key) if queues else None
     if q is None:
         return
+    thread = getattr(enc, "_threads", {}).get(key)
     while q.qsize() >= limit - 1:
+        if thread is not None and not thread.is_alive():
+            return  # the encoder died (e.g. disk full): save_episode() raises its error, no wait forever
         time.sleep(0.002)
 
 
@@ -172,6 +192,8 @@ def quiet_codecs() -> None:
     av.logging.set_libav_level(av.logging.ERROR)  # LeRobot restores FFmpeg's own printer after each video
     for name in ("libav", "lerobot", "datasets"):
         logging.getLogger(name).setLevel(logging.ERROR)
+    # An encoder thread's error (a full disk) is re-raised by save_episode and said once, by levr.
+    logging.getLogger("lerobot.datasets.video_utils").setLevel(logging.CRITICAL)
     try:
         import datasets
 

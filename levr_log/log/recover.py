@@ -3,16 +3,25 @@
 A killed recorder leaves a file without footer or summary, often ending in half a chunk. The
 records are length-prefixed, so a stream read can walk the file up to the cut, keep each chunk
 whose data decompresses and passes its CRC, and rewrite everything into a valid file.
+
+A channel (and its schema) is declared once, inside the chunk where it is first used; the summary
+section of a finished file repeats every declaration. So when the declaring chunk is damaged, the
+messages of later intact chunks on that channel are set aside (the chunk's offset and their
+indices) until the walk has seen the summary, then read again and written. A killed recorder's file
+has no summary: there, a channel whose only declaration was in a damaged chunk cannot be named, and
+its messages are counted as `messages_undeclared` instead.
 """
 
 from __future__ import annotations
 
+import io
 import os
+import struct
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
@@ -33,6 +42,8 @@ class RecoverReport:
     start_ns: int = 0
     end_ns: int = 0
     per_topic: Counter[str] = field(default_factory=Counter)
+    # Messages of intact chunks whose channel is declared nowhere intact in the file (see the module doc).
+    messages_undeclared: int = 0
     stopped_because: str = ""
     complete: bool = False
 
@@ -67,6 +78,8 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
         writer = Writer(fout, compression=CompressionType.ZSTD)
         header_written = False
         reader = StreamReader(fin, emit_chunks=True, record_size_limit=size)
+        # Intact chunks with messages on channels not (yet) declared: chunk offset -> message indices.
+        deferred: dict[int, list[int]] = {}
 
         def ensure_schema(sid: int) -> int:
             if sid == 0:
@@ -88,23 +101,37 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
             channel_topic[cid] = ch.topic
             return channel_map[cid]
 
-        def take(records: list) -> None:
-            for r in records:
-                if isinstance(r, Schema):
-                    schemas_seen.setdefault(r.id, r)
-                elif isinstance(r, Channel):
-                    pending_channels.setdefault(r.id, r)
-                elif isinstance(r, Message):
-                    cid = ensure_channel(r.channel_id)
-                    if cid is None:
-                        continue
-                    writer.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
-                    report.messages += 1
-                    report.per_topic[channel_topic[r.channel_id]] += 1
-                    first = report.messages == 1
-                    report.start_ns = r.log_time if first else min(report.start_ns, r.log_time)
-                    report.end_ns = r.log_time if first else max(report.end_ns, r.log_time)
+        def declare(r: object) -> None:
+            if isinstance(r, Schema):
+                schemas_seen.setdefault(r.id, r)
+            elif isinstance(r, Channel):
+                pending_channels.setdefault(r.id, r)
 
+        def write(r: Message, cid: int) -> None:
+            writer.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
+            report.messages += 1
+            report.per_topic[channel_topic[r.channel_id]] += 1
+            first = report.messages == 1
+            report.start_ns = r.log_time if first else min(report.start_ns, r.log_time)
+            report.end_ns = r.log_time if first else max(report.end_ns, r.log_time)
+
+        def take(records: list, offset: int | None = None) -> None:
+            """Write the messages whose channel is known; those of a chunk at `offset` that are not wait."""
+            index = -1
+            for r in records:
+                declare(r)
+                if isinstance(r, Message):
+                    index += 1
+                    cid = ensure_channel(r.channel_id)
+                    if cid is not None:
+                        write(r, cid)
+                    elif offset is not None:
+                        deferred.setdefault(offset, []).append(index)
+                    else:
+                        report.messages_undeclared += 1
+
+        offset = fin.tell()
+        in_summary = False
         try:
             for record in reader.records:
                 if not header_written:
@@ -113,15 +140,18 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
                         library=getattr(record, "library", "levr recover"),
                     )
                     header_written = True
-                    continue
-                if isinstance(record, Chunk):
+                elif in_summary:  # only the repeated declarations matter here
+                    declare(record)
+                    if isinstance(record, Footer):
+                        break
+                elif isinstance(record, Chunk):
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
                     except Exception:  # noqa: BLE001 — a damaged chunk is skipped, not fatal
                         report.chunks_damaged += 1
-                        continue
-                    take(inner)
-                    report.chunks_kept += 1
+                    else:
+                        take(inner, offset)
+                        report.chunks_kept += 1
                 elif isinstance(record, (Schema, Channel, Message)):
                     take([record])
                 elif isinstance(record, Attachment):
@@ -132,15 +162,40 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
                     report.metadata += 1
                 elif type(record).__name__ == "DataEnd":
                     report.complete = True
-                    break
-                report.bytes_read = fin.tell()
+                    in_summary = True
+                offset = fin.tell()
+                if not in_summary:
+                    report.bytes_read = offset
         except Exception as e:  # noqa: BLE001 — the cut: anything after it is lost
-            report.stopped_because = f"{type(e).__name__}: {e}".strip()[:160]
+            if not in_summary:  # a damaged summary costs nothing but the declarations it would repeat
+                report.stopped_because = f"{type(e).__name__}: {e}".strip()[:160]
         if not header_written:
             fout.close()
             tmp.unlink(missing_ok=True)
             raise LogError(f"{src}: the file ends inside the MCAP header; there is nothing to recover")
-        report.bytes_read = max(report.bytes_read, min(fin.tell(), size))
+        if not report.complete:
+            report.bytes_read = max(report.bytes_read, min(fin.tell(), size))
+        for at, indices in deferred.items():
+            _write_deferred(fin, at, indices, size, ensure_channel, write, report)
         writer.finish()
     os.replace(tmp, dst)
     return report
+
+
+def _write_deferred(fin, at: int, indices: list[int], size: int, ensure_channel, write, report: RecoverReport) -> None:
+    """Read the intact chunk at `at` again and write its set-aside messages, now that every declaration the
+    file still holds has been seen."""
+    fin.seek(at)
+    head = fin.read(9)
+    (length,) = struct.unpack_from("<Q", head, 1)
+    raw = io.BytesIO(head + fin.read(length))
+    chunk = next(r for r in StreamReader(raw, skip_magic=True, emit_chunks=True, record_size_limit=size).records
+                 if isinstance(r, Chunk))
+    messages = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
+    for i in indices:
+        m = messages[i]
+        cid = ensure_channel(m.channel_id)
+        if cid is None:
+            report.messages_undeclared += 1
+        else:
+            write(m, cid)

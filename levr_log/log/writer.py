@@ -7,7 +7,10 @@ Crash-safety rules (measured, see spec/mcap.md):
   `flush_interval_s` (default 0.5 s), so a SIGKILL loses less than a second whatever the rate —
   without this, low-rate data sits in the open chunk and a 3 s recording is a 0-byte file;
 - in *deterministic* mode (offline outputs) chunks close only by size, so the same messages give
-  the same bytes whatever the machine load.
+  the same bytes whatever the machine load;
+- a failed write (disk full, file too large) is kept: every later write, flush or finish raises it
+  again (the background flusher just stops), so the caller stops on its next write and what reached
+  the disk stays recoverable — no thread dies with a traceback.
 """
 
 from __future__ import annotations
@@ -97,6 +100,7 @@ class SessionWriter:
         self._counts: dict[str, int] = defaultdict(int)
         self._dirty_since: float | None = None
         self._finished = False
+        self.failed: OSError | None = None
         self._writer.start(profile="", library=f"levr {_levr_version()}")
         for name, record in (metadata or {}).items():
             self._writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
@@ -156,10 +160,11 @@ class SessionWriter:
         with self._lock:
             if self._finished:
                 raise RuntimeError(f"{self.path}: write after finish()")
+            self._check_failed()
             cid = self._channel_id(topic, schema_name)
             seq = self._sequence[cid]
             self._sequence[cid] = seq + 1
-            with self._zstd:
+            with self._zstd, self._failing():
                 self._writer.add_message(
                     channel_id=cid,
                     log_time=int(log_time_ns),
@@ -177,14 +182,31 @@ class SessionWriter:
 
     def add_attachment(self, name: str, data: bytes, media_type: str | None = None, log_time_ns: int = 0) -> None:
         with self._lock:
-            self._writer.add_attachment(
-                create_time=0, log_time=log_time_ns, name=name,
-                media_type=media_type or _media_type(name), data=data,
-            )
+            self._check_failed()
+            with self._failing():
+                self._writer.add_attachment(
+                    create_time=0, log_time=log_time_ns, name=name,
+                    media_type=media_type or _media_type(name), data=data,
+                )
 
     def add_metadata(self, name: str, record: Mapping[str, str]) -> None:
         with self._lock:
-            self._writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
+            self._check_failed()
+            with self._failing():
+                self._writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
+
+    def _check_failed(self) -> None:
+        if self.failed is not None:
+            raise OSError(self.failed.errno, f"{self.failed.strerror or self.failed} (an earlier write failed)")
+
+    @contextlib.contextmanager
+    def _failing(self) -> Iterator[None]:
+        """Keep the first OSError: after it the MCAP writer's state no longer matches the file."""
+        try:
+            yield
+        except OSError as e:
+            self.failed = self.failed or e
+            raise
 
     @property
     def counts(self) -> dict[str, int]:
@@ -194,7 +216,8 @@ class SessionWriter:
     def flush(self) -> None:
         with self._lock:
             if not self._finished:
-                with self._zstd:
+                self._check_failed()
+                with self._zstd, self._failing():
                     self._writer.flush()
                 self._dirty_since = None
 
@@ -203,7 +226,10 @@ class SessionWriter:
         while not self._stop.wait(period):
             dirty = self._dirty_since
             if dirty is not None and time.monotonic() - dirty >= self._flush_interval_s:
-                self.flush()
+                try:
+                    self.flush()
+                except OSError:
+                    return  # kept in `failed`: the writer's next write raises it to the caller
 
     def finish(self) -> None:
         """Write the summary and close the file. Idempotent."""
@@ -214,11 +240,18 @@ class SessionWriter:
             if self._finished:
                 return
             self._finished = True
-            with self._zstd:
-                self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+            if self.failed is not None:
+                with contextlib.suppress(OSError):  # its buffer cannot reach the disk either
+                    self._file.close()
+                self._check_failed()
+            try:
+                with self._zstd, self._failing():
+                    self._writer.finish()
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+            finally:
+                with contextlib.suppress(OSError):
+                    self._file.close()
 
     def __enter__(self) -> SessionWriter:
         return self

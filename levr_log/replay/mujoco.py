@@ -99,6 +99,7 @@ def replay_mujoco(
     cmd = np.concatenate([actions.q_arm[0], actions.q_hand[0]])
     i, f = 0, 0
     n = len(actions)
+    complete = False
     try:
         for k in range(n_ticks + 1):
             t_s = k * loop.period_s
@@ -132,13 +133,14 @@ def replay_mujoco(
                 i += 1
             if progress and k % 1000 == 0:
                 progress(k, n_ticks)
-    finally:
+        complete = True
+    finally:  # an interrupted replay leaves its video and log as .partial files, never final-named
         if video:
-            video.close()
+            video.close(complete)
         if renderer:
             renderer.close()
         if rec:
-            rec.close(n_ticks * loop.period_s)
+            rec.close(n_ticks * loop.period_s, complete)
     return ReplayResult(
         target="mujoco", actions=n, playback_s=n_ticks * loop.period_s, move_to_start_s=move_ticks * loop.period_s,
         wall_s=time.perf_counter() - wall0, cpu_s=time.process_time() - cpu0, tracking=track.result(),

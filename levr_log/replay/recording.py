@@ -2,12 +2,14 @@
 and the whole scene's state every tick with the views to draw), so a replay can be viewed, rendered
 (`levr render`) and exported — as a session of the robot it was replayed on. Times follow the
 source's timeline, and simulated time runs with it; same input and parameters give the same bytes
-(deterministic chunking, no wall clock in the file)."""
+(deterministic chunking, no wall clock in the file). It is written as `.NAME.partial` and renamed
+when finished, so a killed replay never leaves a final-named file that does not open."""
 
 from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -41,7 +43,9 @@ class ReplayLog:
         if scene_xml is not None:  # a sim replay: what `levr render` draws its frames from
             files[SCENE_ATTACHMENT] = scene_xml.encode()
             metadata[RENDER_METADATA] = {"views": json.dumps([v.spec() for v in views or []])}
-        self.w = SessionWriter(path, metadata=metadata, live=False, attachments=files)
+        self.path = Path(path)
+        self.w = SessionWriter(self.path.with_name(f".{self.path.name}.partial"), metadata=metadata, live=False,
+                               attachments=files)
         self._seq = 0
         self.event(pb.SessionEvent.SESSION_START, 0)
         if actions.task:
@@ -89,6 +93,10 @@ class ReplayLog:
                                                            raw_position=q_hand.tolist(),
                                                            source_log_time_ns=source_log_time_ns), t)
 
-    def close(self, t_s: float) -> None:
-        self.event(pb.SessionEvent.SESSION_STOP, t_s)
+    def close(self, t_s: float, complete: bool = True) -> None:
+        """Finish the file; rename it to its name only when the replay ran to its end."""
+        if complete:
+            self.event(pb.SessionEvent.SESSION_STOP, t_s)
         self.w.finish()
+        if complete:
+            os.replace(self.w.path, self.path)

@@ -104,6 +104,7 @@ def replay_robot(
     start_ns = time.monotonic_ns()
     offsets_ns = ((actions.t_ns - actions.t_ns[0]) / speed).astype(np.int64)
     n = len(actions)
+    complete = False
     try:
         for i in range(n):
             delay = (start_ns + offsets_ns[i] - time.monotonic_ns()) / 1e9
@@ -125,6 +126,7 @@ def replay_robot(
         while time.monotonic_ns() - end_ns < SETTLE_S * 1e9:
             client.set_all(actions.q_arm[-1], actions.q_hand[-1] if with_hand else None)
             time.sleep(1 / RESEND_HZ)
+        complete = True
     finally:
         stop.set()
         sub.close()
@@ -137,7 +139,7 @@ def replay_robot(
                     rec.arm_state(t, s.q, s.dq, s.tau, s.T_base_ee, s.tick)
                     if s.hand_q.size and s.tick % 10 == 0:
                         rec.hand_state(t, s.hand_q, s.hand_dq, s.hand_effort, s.tick)
-            rec.close(playback_s)
+            rec.close(playback_s, complete)  # an interrupted replay's log stays a .partial
 
     names = actions.robot.joint_names if with_hand else actions.robot.arm_joints
     track = TrackingAccumulator(names)

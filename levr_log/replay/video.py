@@ -1,4 +1,8 @@
-"""MP4 writing with PyAV's bundled FFmpeg: H.264 (libx264) when the build has it, else MPEG-4 Part 2."""
+"""MP4 writing with PyAV's bundled FFmpeg: H.264 (libx264) when the build has it, else MPEG-4 Part 2.
+
+The file is written as `.NAME.partial` beside NAME and renamed when the last frame is in: an MP4 cut
+short (a killed or interrupted run) still plays up to where it stopped, so under its final name it would
+look finished."""
 
 from __future__ import annotations
 
@@ -16,8 +20,9 @@ def pick_codec() -> str:
 class VideoWriter:
     def __init__(self, path: str | os.PathLike[str], width: int, height: int, fps: int) -> None:
         self.path = Path(path)
+        self.partial = self.path.with_name(f".{self.path.name}.partial")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._c = av.open(str(self.path), "w")
+        self._c = av.open(str(self.partial), "w", format="mp4")
         self.codec = pick_codec()
         s = self._c.add_stream(self.codec, rate=fps)
         s.width, s.height, s.pix_fmt = width, height, "yuv420p"
@@ -34,10 +39,15 @@ class VideoWriter:
             self._c.mux(packet)
         self.frames += 1
 
-    def close(self) -> None:
-        for packet in self._s.encode():
-            self._c.mux(packet)
-        self._c.close()
+    def close(self, complete: bool = True) -> None:
+        """Finish the file; publish it under its name only when `complete` (else the .partial stays)."""
+        try:
+            for packet in self._s.encode():
+                self._c.mux(packet)
+        finally:
+            self._c.close()
+        if complete:
+            os.replace(self.partial, self.path)
 
 
 def count_frames(path: str | os.PathLike[str]) -> int:

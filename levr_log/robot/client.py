@@ -226,6 +226,11 @@ class RobotClient:
                     self._drop()
                     if attempt == 1:
                         raise RobotError(f"lost the connection to the robot server at {self.address} ({_why(e)})") from None
+                except BaseException:
+                    # Interrupted between send and reply (Ctrl-C): the reply still on the wire would
+                    # answer the next request, so start the next one on a fresh connection.
+                    self._drop()
+                    raise
         raise AssertionError("unreachable")
 
     def _drop(self) -> None:

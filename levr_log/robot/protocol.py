@@ -248,7 +248,7 @@ def parse_numbers(tokens: list[str], offset: int = 0) -> np.ndarray:
 
 
 def _show(tok: str) -> str:
-    return repr(tok if len(tok) <= 24 else tok[:21] + "...")
+    return ascii(tok if len(tok) <= 24 else tok[:21] + "...")  # ASCII: it may go on the wire
 
 
 def value_count(command: str, hand_dof: int, arm_dof: int = ARM_DOF) -> int | None:
@@ -264,7 +264,9 @@ def parse_request(line: str | bytes, hand_dof: int, arm_dof: int = ARM_DOF) -> R
     if isinstance(line, bytes):
         if len(line) > MAX_LINE_BYTES:
             raise ProtocolError(f"line too long: {len(line)} bytes, the limit is {MAX_LINE_BYTES}")
-        line = line.decode("ascii", errors="replace")
+        # A byte that is not ASCII stays visible as `\xNN` (never a valid token), and keeps every
+        # reason ASCII: the reason goes back on the wire, which is ASCII.
+        line = line.decode("ascii", errors="backslashreplace")
     tokens = line.split()
     if not tokens:
         raise ProtocolError(UNKNOWN)

@@ -224,3 +224,26 @@ def test_formatter_reproduces_the_apps_decimals():
     assert format_landmarks_line("right", -1e-6 * np.ones(63)).count(b"-") == 0  # no "-0.0000"
     assert format_fist_line("open") == b"Fist: open"
     assert parse_line(format_fist_line("closed")).left_fist == "closed"
+
+
+def test_header_numbers_wider_than_the_packet_fields_are_refused():
+    """Found by benchmarks/b10_fuzz.py: `t = 6736225767362257346` with digits repeated overflowed
+    the packet's int64 and killed capture's receiver thread."""
+    from levr_log.capture.quest.protocol import BAD_HEADER, Reject, parse_line
+
+    ok = b"Head pose | f = 18446744073709551615 | t = 9223372036854775807:, 0.0, 1.6, 0.0, 0.0, 0.0, 0.0, 1.0"
+    assert not isinstance(parse_line(ok), Reject)
+    for bad in (b"| f = 18446744073709551616", b"| t = 9223372036854775808", b"| t = " + b"9" * 400):
+        r = parse_line(b"Head pose " + bad + b":, 0.0, 1.6, 0.0, 0.0, 0.0, 0.0, 1.0")
+        assert isinstance(r, Reject) and r.reason == BAD_HEADER and len(r.detail) < 80
+
+
+def test_a_huge_quaternion_is_refused_without_a_warning():
+    import warnings
+
+    from levr_log.capture.quest.protocol import BAD_QUATERNION, parse_line
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = parse_line(b"Right wrist:, 0.1, 1.2, 0.3, 1e200, 0.0, 0.0, 1.0")
+    assert r.reason == BAD_QUATERNION

@@ -82,6 +82,23 @@ def test_client_reconnects_after_the_server_dropped_it(reference):
         assert c.reconnects == 1
 
 
+def test_a_request_interrupted_before_its_reply_does_not_answer_the_next(reference, monkeypatch):
+    from levr_log.robot import client as client_mod
+
+    real_read = client_mod._Lines.read
+
+    def interrupted(self, timeout_s):
+        monkeypatch.setattr(client_mod._Lines, "read", real_read)
+        raise KeyboardInterrupt  # Ctrl-C after GET_STATE went out, before its reply was read
+
+    with RobotClient(port=reference.port) as c:
+        monkeypatch.setattr(client_mod._Lines, "read", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            c.get_state()
+        assert c.stop().clamped == ()  # its own OK, not the stale state line
+        assert c.get_state().q.shape == (7,)
+
+
 def test_unreachable_server_is_one_sentence():
     s = socket.socket()
     s.bind(("127.0.0.1", 0))

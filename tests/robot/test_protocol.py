@@ -93,14 +93,23 @@ def test_any_text_parses_or_is_a_protocol_error(text):
         P.parse_request(text, 12)
     except P.ProtocolError as e:
         assert str(e) and "\n" not in str(e)
+        assert str(e).isascii()  # the reason goes back on an ASCII wire
 
 
 @given(st.binary(max_size=6000))
 def test_any_bytes_parse_or_are_a_protocol_error(raw):
     try:
         P.parse_request(raw, 12)
-    except P.ProtocolError:
-        pass
+    except P.ProtocolError as e:
+        # Once, a non-ASCII byte inside a number put U+FFFD in the reason, and the server's ASCII
+        # reply raised UnicodeEncodeError and killed the connection's thread.
+        assert str(e).isascii()
+
+
+def test_a_non_ascii_byte_is_shown_in_the_reason():
+    with pytest.raises(P.ProtocolError) as e:
+        P.parse_request(b"SET_POSITION 0 -0.\xb784716 0 0 0 0 0", 12)
+    assert str(e.value) == r"not a number: '-0.\\xb784716'"
 
 
 @pytest.mark.parametrize(("line", "reason"), [

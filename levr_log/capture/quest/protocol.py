@@ -113,6 +113,9 @@ def parse_line(data: bytes) -> ParsedLine | Reject:
     return _parse_values(side, kind, payload, frame, time_ns)
 
 
+_HEADER_MAX = {"f": 2**64 - 1, "t": 2**63 - 1}
+
+
 def _parse_header(items: list[str]) -> tuple[int | None, int | None] | Reject:
     seen: dict[str, str] = {}
     for item in items:
@@ -124,6 +127,9 @@ def _parse_header(items: list[str]) -> tuple[int | None, int | None] | Reject:
             return Reject(BAD_HEADER, f"header key {key!r} appears twice")
         if key in ("f", "t") and not (value.isascii() and value.isdigit()):
             return Reject(BAD_HEADER, f"header {key} = {value!r} is not a non-negative integer")
+        if key in _HEADER_MAX and int(value) > _HEADER_MAX[key]:
+            # The packet stores f as uint64 and t as int64: a wider number once killed the receiver.
+            return Reject(BAD_HEADER, f"header {key} = {value[:24]} is too large")
         seen[key] = value
     f, t = seen.get("f"), seen.get("t")
     return (int(f) if f is not None else None, int(t) if t is not None else None)
@@ -158,7 +164,7 @@ def _parse_values(side: str, kind: str, payload: str, frame: int | None, time_ns
         i = int(np.flatnonzero(~np.isfinite(values))[0])
         return Reject(NON_FINITE, f"value {i} ({tokens[i]}) overflows")
     if kind != "landmarks":
-        norm = math.sqrt(float(values[3:7] @ values[3:7]))
+        norm = math.hypot(*values[3:7].tolist())  # no overflow warning for a 1e200 component
         if not 0.5 < norm < 1.5:
             return Reject(BAD_QUATERNION, f"quaternion norm {norm:.3f} is not near 1")
     values.setflags(write=False)

@@ -9,6 +9,7 @@ fan-out — which must not block.
 from __future__ import annotations
 
 import errno
+import ipaddress
 import selectors
 import socket
 import threading
@@ -37,6 +38,42 @@ class QuestServerConfig:
     max_line_bytes: int = MAX_LINE_BYTES
     tracking_timeout_s: float = 0.5
     pinky_shifted: bool | None = None  # None: from the dialect
+    allow: tuple[str, ...] = ()  # peer addresses taken (`--allow`); empty: any
+
+
+def parse_allow(values: list[str] | tuple[str, ...] | None) -> tuple[str, ...]:
+    """`--allow ADDR` values as normalised IP addresses, or one sentence naming the bad one."""
+    out = []
+    for v in values or ():
+        try:
+            out.append(str(ipaddress.ip_address(v.strip())))
+        except ValueError:
+            raise UserError(f"--allow {v!r} is not an IP address (give the headset's, e.g. --allow 192.168.1.42)") from None
+    return tuple(dict.fromkeys(out))
+
+
+def exposure_warning(config: QuestServerConfig) -> str | None:
+    """The warning for a receiver that strangers can reach, or None (loopback, or an --allow list)."""
+    if _is_loopback(config.bind):
+        return None
+    if config.allow:
+        return None
+    return (f"warning: the Quest receiver listens on {config.bind or 'every interface'}: anyone on the network "
+            f"can inject hand poses (in teleop, robot motion); pass --allow HEADSET_ADDR to take only the headset")
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def _peer_ip(addr: tuple) -> str:
+    ip = ipaddress.ip_address(addr[0])
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return str(ip)
 
 
 @dataclass
@@ -67,6 +104,8 @@ class QuestServer:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._allow = frozenset(config.allow)
+        self._refused_peers: set[str] = set()
 
     # -- lifecycle ------------------------------------------------------------------------------
     def bind(self) -> QuestServer:
@@ -95,6 +134,10 @@ class QuestServer:
 
     def start(self) -> QuestServer:
         self.bind()
+        warning = exposure_warning(self.config)
+        if warning or self._allow:
+            self._event(pb.SessionEvent.NOTE, warning or f"Quest receiver on {self.config.bind} takes only "
+                        f"{', '.join(sorted(self._allow))} (--allow)", "quest")
         self._thread = threading.Thread(target=self._run, name="quest-server", daemon=True)
         self._thread.start()
         return self
@@ -158,6 +201,9 @@ class QuestServer:
                 sock, addr = self._tcp.accept()
             except (BlockingIOError, InterruptedError):
                 return
+            if not self._allowed(addr, "tcp"):
+                sock.close()
+                continue
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn = _Conn(id=self._new_id(), sock=sock, peer=_peer(addr))
@@ -204,20 +250,41 @@ class QuestServer:
             except OSError:
                 self._count("vr/udp_errors")
                 return
-            mono, wall = time.monotonic_ns(), time.time_ns()
-            cid = self._udp_ids.get(addr)
-            if cid is None:
-                cid = self._udp_ids[addr] = self._new_id()
-                self._event(pb.SessionEvent.CLIENT_CONNECTED, f"udp {_peer(addr)}", f"quest/{cid}")
-            packet = self._udp_datagrams[cid]
-            self._udp_datagrams[cid] += 1
-            self._count("vr/datagrams")
-            lines = data.split(b"\n")
-            if len(lines) > 1 and lines[-1] == b"":
-                lines.pop()  # tolerate a trailing newline (the app sends none)
-            for i, line in enumerate(lines):
-                self._line(cid, i, packet, line, pb.RawLine.UDP, _peer(addr), mono, wall, udp=True)
-            self._emit_packets(self.pairer.end_packet(cid))
+            if self._allowed(addr, "udp"):
+                self.datagram(data, addr, time.monotonic_ns(), time.time_ns())
+
+    def datagram(self, data: bytes, addr: tuple, mono: int, wall: int) -> None:
+        """One UDP datagram from `addr`, received at `mono`/`wall` (ns). Lockstep collection
+        (levr_log/sim/collect.py) hands the stand-in's datagrams in here on simulation time."""
+        cid = self._udp_ids.get(addr)
+        if cid is None:
+            cid = self._udp_ids[addr] = self._new_id()
+            self._emit(topics.SESSION_EVENTS, pb.SessionEvent(kind=pb.SessionEvent.CLIENT_CONNECTED,
+                                                              text=f"udp {_peer(addr)}", source=f"quest/{cid}"), mono)
+        packet = self._udp_datagrams[cid]
+        self._udp_datagrams[cid] += 1
+        self._count("vr/datagrams")
+        lines = data.split(b"\n")
+        if len(lines) > 1 and lines[-1] == b"":
+            lines.pop()  # tolerate a trailing newline (the app sends none)
+        for i, line in enumerate(lines):
+            self._line(cid, i, packet, line, pb.RawLine.UDP, _peer(addr), mono, wall, udp=True)
+        self._emit_packets(self.pairer.end_packet(cid))
+
+    def _allowed(self, addr: tuple, transport: str) -> bool:
+        """True for a peer on the --allow list (or with no list); a refused connection or datagram
+        is counted, and each refused address is one event."""
+        if not self._allow:
+            return True
+        ip = _peer_ip(addr)
+        if ip in self._allow:
+            return True
+        self._count(f"vr/refused/{transport}")
+        if ip not in self._refused_peers:
+            self._refused_peers.add(ip)
+            self._event(pb.SessionEvent.NOTE, f"refused {transport} from {ip}: not in --allow ({', '.join(sorted(self._allow))}); "
+                        "later packets from it are only counted", "quest")
+        return False
 
     # -- per line -------------------------------------------------------------------------------
     def _line(

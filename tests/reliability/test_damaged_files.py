@@ -1,0 +1,93 @@
+"""A session cut at any byte or with bytes flipped inside a chunk: `levr recover` / `levr info` never crash
+(a LogError sentence at worst) and recover keeps every message of every chunk the damage left intact."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from levr_log.log import SessionWriter, topics
+from levr_log.log.pb import levr_pb2 as pb
+from levr_log.log.recover import recover
+from tests.reliability.damage import check_damaged, chunk_map, cli_sentence, flips, truncations
+
+T0 = 1_700_000_000_000_000_000
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    path = tmp_path_factory.mktemp("damage") / "s.mcap"
+    # Small chunks: many of them, so a cut or a flip has intact chunks on both sides.
+    with SessionWriter(path, metadata={"levr.session": {"kind": "test"}}, attachments={"a.yaml": b"a: 1\n"},
+                       live=False, chunk_size=2048) as w:
+        for i in range(1200):
+            w.write(topics.SESSION_EVENTS, pb.SessionEvent(kind=pb.SessionEvent.NOTE, text=f"event {i}"), T0 + i * 10**6)
+            if i % 3 == 0:
+                w.write(topics.VR_RAW, pb.RawLine(data=f"line {i} ".encode() * 8), T0 + i * 10**6)
+    spans = chunk_map(path)
+    assert len(spans) > 20 and sum(s.messages for s in spans) == 1600
+    return path
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(fraction=st.floats(0.0, 1.0))
+def test_a_cut_anywhere_keeps_every_complete_chunk(session, tmp_path_factory, fraction):
+    size = session.stat().st_size
+    off = max(1, min(size - 1, int(fraction * size)))
+    [(_, outcome)] = list(truncations(session, tmp_path_factory.mktemp("cut"), [off]))
+    assert outcome.ok, outcome.why
+    assert outcome.kept >= outcome.intact
+
+
+# A flip inside the chunk that declares the schemas and channels: the later chunks' messages on those
+# channels are kept too, from the declarations the finished file's summary section repeats.
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_flipped_bytes_lose_only_their_chunk(session, tmp_path_factory, seed):
+    [(where, outcome)] = list(flips(session, tmp_path_factory.mktemp("flip"), 1, random.Random(seed)))
+    assert outcome.ok, f"{where}: {outcome.why}"
+
+
+def test_two_hundred_random_offsets(session, tmp_path):
+    rng = random.Random(16)
+    offsets = sorted(rng.sample(range(1, session.stat().st_size), 200))
+    results = list(truncations(session, tmp_path, offsets))
+    bad = [(off, o.why) for off, o in results if not o.ok]
+    assert not bad, bad[:5]
+    assert sum(o.kept for _, o in results) >= sum(o.intact for _, o in results) > 0
+
+
+def test_the_cli_says_one_sentence_on_a_cut_file(session, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(session.read_bytes()[: session.stat().st_size // 2])
+    assert cli_sentence("info", str(cut)) == ""
+    assert cli_sentence("recover", str(cut), str(tmp_path / "fixed.mcap")) == ""
+    head = tmp_path / "head.mcap"
+    head.write_bytes(session.read_bytes()[:20])  # inside the header: nothing to recover
+    assert cli_sentence("recover", str(head), str(tmp_path / "fixed2.mcap")) == ""
+    assert check_damaged(head, tmp_path / "fixed3.mcap", 0).ok
+
+
+def test_a_killed_file_without_summary_cannot_name_a_channel_declared_only_in_a_damaged_chunk(session, tmp_path):
+    """The limit: levr's writer (like mcap's) declares a channel once, in the chunk where it is first used;
+    a killed recorder's file has no summary to repeat it. Every later message of that channel is intact but
+    unnamed: recover counts it (`messages_undeclared`) and keeps everything else."""
+    spans = chunk_map(session)
+    data = bytearray(session.read_bytes()[: spans[-1].end])  # as a killed recorder leaves it: no summary
+    first = spans[0]
+    data[(first.records_start + first.records_end) // 2] ^= 0x5A
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(bytes(data))
+    rep = recover(cut, tmp_path / "fixed.mcap")
+    intact = sum(s.messages for s in spans[1:])
+    assert rep.chunks_damaged == 1 and not rep.complete
+    assert rep.messages_undeclared > 0 and rep.messages + rep.messages_undeclared == intact
+    # The same damage in the finished file loses only the damaged chunk.
+    whole = bytearray(session.read_bytes())
+    whole[(first.records_start + first.records_end) // 2] ^= 0x5A
+    cut.write_bytes(bytes(whole))
+    rep = recover(cut, tmp_path / "fixed2.mcap")
+    assert rep.messages == intact and rep.messages_undeclared == 0 and rep.complete
