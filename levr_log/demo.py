@@ -155,7 +155,7 @@ def _live(out: Path, session: Path, seconds: float, children: _Children) -> None
     _wait_port(quest_port, teleop, "levr teleop")
     console.print(f"robot server on 127.0.0.1:{robot_port}, teleop listening on {quest_port}; "
                   f"streaming {seconds:g} s of the orange-cube motion…")
-    quest = children.start("sim-quest", ["sim-quest", "--motion", "orange_cube", "--duration", f"{seconds:g}",
+    quest = children.start("sim-quest", ["sim-quest", "--motion", "pick_cube", "--duration", f"{seconds:g}",
                                          "--port", str(quest_port)])
     quest.wait()
     time.sleep(0.5)  # the last frames reach the robot; then stop as an operator would (Ctrl-C)
@@ -183,6 +183,7 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
         dataset = out / "dataset"
         _step("1/7 sim robot server + stand-in Quest → levr teleop (live, recorded with the sim's state)")
         _live(out, session, seconds, children)
+        console.print(_verdict(session))
         _step("2/7 draw the three cameras from the logged sim state, one frame per 1/30 s of sim time")
         cameras = out / "session.cameras.mcap"
         _run(["render", str(session)], logs / "render.log")
@@ -232,6 +233,19 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
     for a in arts:
         console.print(f"[bold]{a.what}[/bold]\n  {a.path}\n  look: {a.look}", soft_wrap=True)
     return arts
+
+
+def _verdict(session: Path) -> str:
+    """What the scene said of the attempt (live there is no time limit: no verdict is possible)."""
+    from levr_log.log import LogFile, topics
+    from levr_log.log.pb import levr_pb2 as pb
+
+    with LogFile(session) as lf:
+        for m in lf.messages([topics.SESSION_EVENTS]):
+            if m.msg.kind in (pb.SessionEvent.SUCCESS, pb.SessionEvent.FAILURE):
+                kind = pb.SessionEvent.Kind.Name(m.msg.kind)
+                return f"the simulation judged the attempt: {kind} ({m.msg.text}, {(m.log_time_ns - lf.start_ns) / 1e9:.1f} s in)"
+    return "the simulation gave no verdict: the cube never came to rest in the bin (nor fell off the table)"
 
 
 def _derived_for(folder: Path, params_name: str) -> Path:

@@ -127,7 +127,7 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
     sources = _required_sources(s, rules, where)
     lo, hi, lo_src, hi_src = w.start_ns, w.end_ns, "", ""
     for src in sources:
-        first, last = _valid_span(src)
+        first, last = _valid_span(src, s.sim)
         if first > lo:
             lo, lo_src = first, src.feature
         if last < hi:
@@ -263,13 +263,22 @@ def _required_sources(s: SessionStreams, rules: Rules, where: str) -> list[_Sour
     return out
 
 
-def _valid_span(src: _Source) -> tuple[int, int]:
-    """First and last tick time at which `src` can be sampled within its tolerance."""
+def _valid_span(src: _Source, sim=None) -> tuple[int, int]:
+    """First and last tick time (log time) at which `src` can be sampled within its tolerance —
+    the tolerance counted on the session's own clock: simulated time for a sim session (`sim`, its
+    SimTimeline), as the samples' ages are judged, so a sim catching up after running late does
+    not put ticks beyond the span that the age check then refuses."""
     t = src.t_ns
+    if sim is None:
+        before = lambda x: int(x - src.tol_ns)  # noqa: E731
+        after = lambda x: int(x + src.tol_ns)  # noqa: E731
+    else:
+        before = lambda x: int(sim.host_of_sim(sim.sim_of_host(np.array([x])) - src.tol_ns)[0])  # noqa: E731
+        after = lambda x: int(sim.host_of_sim(sim.sim_of_host(np.array([x])) + src.tol_ns)[0])  # noqa: E731
     if src.rule == "nearest":
-        return int(t[0] - src.tol_ns), int(t[-1] + src.tol_ns)
+        return before(t[0]), after(t[-1])
     if src.rule == "latest":
-        return int(t[0]), int(t[-1] + src.tol_ns)
+        return int(t[0]), after(t[-1])
     return int(t[0]), int(t[-1])
 
 

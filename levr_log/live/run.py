@@ -52,6 +52,7 @@ class TeleopSummary:
 
 
 GIL_SWITCH_S = 0.0005  # see run_teleop
+EPISODE_TAIL_NS = 500_000_000  # the episode's end after the last tracking frame (export allows 1 s)
 
 
 def run_teleop(
@@ -126,6 +127,12 @@ def _teleop(cfg: TeleopConfig, client: RobotClient, robot: Robot, params, on_rea
         client.close()
         raise
     rec = cap.recorder
+    if cap.robot is not None and cap.robot.scene_xml:
+        from levr_log.sim.live import OutcomeTap, scene_of
+
+        scene = scene_of(cap.robot.scene_xml)
+        if scene is not None:  # the sim's orange-cube task: its SUCCESS/FAILURE go into the recording
+            cap.tap = OutcomeTap(scene, rec.put, cap.tap)
     rec.add_metadata(TELEOP_METADATA, {
         "params_name": params.name, "params_hash": params.hash, "params_yaml": params.to_yaml(),
         "robot": cfg.robot, "robot_mode": client.mode, "robot_backend": client.info.backend,
@@ -184,7 +191,10 @@ def _finish(cap: Capture, teleop: Teleop, client: RobotClient, why: str) -> Capt
         pass  # the server holds on its own when the connection goes (disconnect → controlled stop)
     time.sleep(0.2)  # the robot state of the stop reaches the recording
     if teleop._started:
-        cap.recorder.event(pb.SessionEvent.EPISODE_END, text=why, source="teleop")
+        # The episode is the teleoperated part: it ends just after the operator's last frame, not when
+        # the recording was stopped (a tail with no operator in it reads as a truncated action stream).
+        end = min(time.monotonic_ns(), teleop.last_frame_mono_ns + EPISODE_TAIL_NS)
+        cap.recorder.event(pb.SessionEvent.EPISODE_END, text=why, source="teleop", mono_ns=end)
     summary = cap.stop(why)
     client.close()
     return summary

@@ -59,11 +59,12 @@ class Teleop:
     """
 
     def __init__(self, pipeline: RetargetPipeline, client: RobotClient | None, *, send: bool = True,
-                 anchor_q: np.ndarray | None = None, process: bool = False) -> None:
+                 anchor_q: np.ndarray | None = None, process: bool = False, clock=time.monotonic_ns) -> None:
         """`client=None` (with `send=False`): no robot to measure — the arm is taken to be where it
         was last sent, so anchors use the latest target, or `anchor_q` (default: the embodiment's
         home pose) before the first one. `process`: retarget in a process of its own
-        (levr_log/live/worker.py), so frames do not wait on this interpreter's other threads."""
+        (levr_log/live/worker.py), so frames do not wait on this interpreter's other threads.
+        `clock`: the host's monotonic ns; lockstep collection passes the simulation's."""
         self.pipeline = pipeline
         self.client = client
         self.send = send
@@ -74,6 +75,7 @@ class Teleop:
         self.targets: tuple[np.ndarray, np.ndarray | None] | None = None  # the latest (arm, hand), sent or not
         self._lock = threading.Lock()  # the tap may be called from several capture threads
         self._started = False
+        self.last_frame_mono_ns = 0  # the last tracking frame's receive time
         self._key_clutch = False  # requested by the key reader
         self._fist_closed = False
         self._clutch_by: str | None = None  # what engaged the clutch the pipeline was told of
@@ -83,11 +85,14 @@ class Teleop:
         self.last_error = ""
         self._client_lock = threading.Lock()  # the client is one connection: one user at a time
         self._mailbox: tuple | None = None
+        self._sending = False
         self._cv = threading.Condition()
         self._closing = False
         self._sender: threading.Thread | None = None
         self._arm_state: tuple[int, pb.JointState] | None = None  # (mono_ns, msg) from the state stream
-        self._retarget = (RetargetProcess if process else InlineRetarget)(pipeline, self._on_result)
+        self.now_ns = clock
+        self._retarget = RetargetProcess(pipeline, self._on_result) if process else InlineRetarget(
+            pipeline, self._on_result, clock)
 
     # -- inputs ---------------------------------------------------------------------------------
     def set_key_clutch(self, engaged: bool) -> None:
@@ -119,11 +124,17 @@ class Teleop:
             if self._mailbox is not None:
                 self.counters["not_sent/closing"] += 1
             self._mailbox = None
-            self._cv.notify()
+            self._cv.notify_all()
         if self._sender is not None:
             self._sender.join(timeout=5)
             self._sender = None
         self._retarget.close()
+
+    def flush(self, timeout_s: float = 10.0) -> bool:
+        """Wait until the newest target is with the robot (or failed); False on timeout. Lockstep
+        collection steps the sim only then, so thread timing never changes an outcome."""
+        with self._cv:
+            return self._cv.wait_for(lambda: self._mailbox is None and not self._sending, timeout_s)
 
     def request(self, fn):
         """Run `fn(client)` between the sender's commands (e.g. the final STOP)."""
@@ -174,6 +185,7 @@ class Teleop:
             self._anchor(mono_ns - 1, f"clutch released ({by})")
 
     def _frame(self, topic: str, msg: pb.HandTracking, mono_ns: int) -> None:
+        self.last_frame_mono_ns = mono_ns
         if not self._started:
             self._started = True
             # The episode is the teleoperated part of the session: export trims to it, so the
@@ -224,7 +236,7 @@ class Teleop:
             if self._mailbox is not None:
                 self.counters["superseded"] += 1  # the robot is slower than the tracking right now
             self._mailbox = item
-            self._cv.notify()
+            self._cv.notify_all()
         if self._sender is None:
             self._sender = threading.Thread(target=self._send_loop, name="teleop-sender", daemon=True)
             self._sender.start()
@@ -237,8 +249,14 @@ class Teleop:
                 if self._closing:
                     return
                 item, self._mailbox = self._mailbox, None
-            with self._client_lock:
-                self._send_now(*item)
+                self._sending = True
+            try:
+                with self._client_lock:
+                    self._send_now(*item)
+            finally:
+                with self._cv:
+                    self._sending = False
+                    self._cv.notify_all()
 
     def _send_now(self, recv: int, parsed: int, retargeted: int, q_arm, q_hand) -> None:
         if time.monotonic() < self._robot_down_until:
@@ -278,7 +296,7 @@ class Teleop:
         if why != self.last_error:  # one event per distinct failure, not one per frame
             self.last_error = why
             self.recorder.put(topics.SESSION_EVENTS, _EV(kind=_EV.ERROR, text=f"{stage}: {why}", source="teleop"),
-                              time.monotonic_ns())
+                              self.now_ns())
 
 
 def _by_name(names, position, wanted: tuple[str, ...]) -> np.ndarray:

@@ -33,9 +33,10 @@ START_TIMEOUT_S = 120.0  # importing Pinocchio and building the models, on a slo
 class InlineRetarget:
     """The pipeline on the caller's thread: `on_result` runs before `submit` returns."""
 
-    def __init__(self, pipeline: RetargetPipeline, on_result: OnResult) -> None:
+    def __init__(self, pipeline: RetargetPipeline, on_result: OnResult, clock=time.monotonic_ns) -> None:
         self.pipeline = pipeline
         self.on_result = on_result
+        self.clock = clock  # stamps "retargeted"; lockstep collection passes the sim's clock
 
     def submit(self, topic: str, msg: Message, log_ns: int, ctx: object = None) -> None:
         try:
@@ -43,7 +44,7 @@ class InlineRetarget:
         except Exception as e:  # noqa: BLE001 — a retargeting bug must not move the robot
             self.on_result(ctx, [], 0, f"{type(e).__name__}: {e}")
             return
-        self.on_result(ctx, outputs, time.monotonic_ns(), None)
+        self.on_result(ctx, outputs, self.clock(), None)
 
     def drain(self, timeout_s: float = 5.0) -> bool:
         return True

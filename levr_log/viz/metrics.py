@@ -104,6 +104,7 @@ class SessionMetrics:
     limits: dict[str, LimitProximity] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=dict)  # final /capture/stats values
     events: dict[str, int] = field(default_factory=dict)
+    outcome: tuple[str, str, str] | None = None  # (SUCCESS | FAILURE, why, who said so) of the last verdict
     checks: list[Check] = field(default_factory=list)
 
     @property
@@ -230,6 +231,8 @@ def session_metrics(d: SessionData) -> SessionMetrics:
         m.retarget.append(RetargetStats(label, int(r.t_ns.size), holds, stats, switches))
     for e in d.events:
         m.events[e.kind] = m.events.get(e.kind, 0) + 1
+        if e.kind in ("SUCCESS", "FAILURE"):
+            m.outcome = (e.kind, e.text, e.source)
     m.checks = _checks(m)
     return m
 
@@ -268,10 +271,11 @@ def _checks(m: SessionMetrics) -> list[Check]:
     errors = m.events.get("ERROR", 0)
     if errors:
         out.append(Check("error events", str(errors), "warn", "read the events below"))
-    if m.events.get("FAILURE"):
-        out.append(Check("outcome", "marked FAILURE", "warn", "the operator marked the attempt failed"))
-    elif m.events.get("SUCCESS"):
-        out.append(Check("outcome", "marked SUCCESS", "ok", "the operator marked the attempt successful"))
-    else:
+    if m.outcome is None:
         out.append(Check("outcome", "not marked", "info", "no SUCCESS/FAILURE event"))
+    else:
+        kind, why, source = m.outcome
+        who = "the simulation" if source == "sim" else "the operator"
+        out.append(Check("outcome", kind, "ok" if kind == "SUCCESS" else "warn",
+                         f"{who} judged it: {why}" if why else f"{who} marked the attempt {kind.lower()}"))
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from collections.abc import Iterable
@@ -29,23 +30,24 @@ class ReportSummary:
     sessions: list[tuple[str, str, float, list[str]]]  # (file, verdict, duration s, figure keys)
 
 
-def report(paths: Iterable[str | os.PathLike[str]], out: Path) -> ReportSummary:
+def report(paths: Iterable[str | os.PathLike[str]], out: Path, engine=None) -> ReportSummary:
     """One section per session; derived files among `paths` (e.g. `levr render`'s cameras) join the
-    session they were made from (by its content hash)."""
+    session they were made from (by its content hash). Sections are computed on `engine`
+    (levr_log/batch; default: in this process), one task per session."""
+    from levr_log.batch import Task
+    from levr_log.batch import engine as local
+
     paths = [Path(p) for p in paths]
     if not paths:
         raise UserError("give at least one session file")
     if out.suffix.lower() not in (".html", ".htm"):
         raise UserError(f"{out}: the report is an HTML file; name it *.html")
     groups = _group(paths)  # validates every input before the slow part
-    sections = []
-    with ui.progress() as bar:
+    tasks = [Task(_section_task, (files, f"s{i}-{re.sub(r'[^A-Za-z0-9_-]', '_', files[0].stem)}"), str(files[0]))
+             for i, files in enumerate(groups)]
+    with ui.progress() as bar, (contextlib.nullcontext(engine) if engine else local()) as eng:
         task = bar.add_task("reporting", total=len(groups))
-        for i, files in enumerate(groups):
-            with SessionReader(files) as r:
-                counts = {c.topic: c.count for f in r.files for c in f.channels}
-            sections.append(_section(files, counts, anchor=f"s{i}-{re.sub(r'[^A-Za-z0-9_-]', '_', files[0].stem)}"))
-            bar.advance(task)
+        sections = eng.map(tasks, lambda n: bar.advance(task, n))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html.page(sections), encoding="utf-8")
     return ReportSummary(out, [(s.title, s.metrics.verdict, s.metrics.duration_s, list(s.figures)) for s in sections])
@@ -71,6 +73,13 @@ def _group(paths: list[Path]) -> list[list[Path]]:
                 raise UserError(f"{p} was derived from a session that is not among the inputs")
             by_hash[h].append(p)
     return sessions
+
+
+def _section_task(job: tuple[list[Path], str], progress) -> html.SessionSection:
+    files, anchor = job
+    with SessionReader(files) as r:
+        counts = {c.topic: c.count for f in r.files for c in f.channels}
+    return _section(files, counts, anchor)
 
 
 def _section(files: list[Path], counts: dict[str, int], anchor: str) -> html.SessionSection:

@@ -78,7 +78,10 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
     if "error" in box:
         raise box["error"]
     cap = box["cap"]
-    teleop = cap.tap.__self__
+    tap = cap.tap
+    while not hasattr(tap, "__self__"):  # unwrap the sim's OutcomeTap
+        tap = tap.tap
+    teleop = tap.__self__
     port = cap.quest.tcp_address[1]
     hands = ("right",) if dialect == "legacy" else ("right", "left")
     def stream():

@@ -81,3 +81,11 @@ def run_cli(args: list[str], *, quest_port: int | None, quest_seconds: float, ti
         if streamer is not None:
             streamer.join(quest_seconds + 30)
     return subprocess.CompletedProcess(args, proc.returncode, log.read_text(), "")
+
+
+@pytest.fixture(scope="package")
+def tiny_act(tmp_path_factory) -> Path:
+    """A tiny ACT checkpoint (levr export → lerobot-train, 2 steps, CPU), trained once for the package."""
+    from tests.fixtures.policies import train_tiny_act
+
+    return train_tiny_act(tmp_path_factory.mktemp("act"))

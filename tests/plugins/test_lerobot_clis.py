@@ -7,7 +7,6 @@ streams the orange-cube motion over the real wire protocol.
 
 from __future__ import annotations
 
-import json
 import subprocess
 from pathlib import Path
 
@@ -145,32 +144,15 @@ def test_lerobot_replay_drives_the_sim_robot_with_the_dataset_actions(recorded, 
     assert np.abs(q[-1] - actions[-1, :7]).max() < np.abs(q[0] - actions[-1, :7]).max(), "the robot moved to the actions"
 
 
-def test_policy_rollout_of_a_tiny_act_checkpoint_on_the_sim_robot(tmp_path):
+def test_policy_rollout_of_a_tiny_act_checkpoint_on_the_sim_robot(tiny_act, tmp_path):
     """levr export (joints preset) → lerobot-train (ACT, 2 steps, CPU, offline) → lerobot-rollout.
 
     LeRobot 0.6 rolls policies out with `lerobot-rollout` (`lerobot-record` refuses policies),
     and feeds them only `.pos`/`.vel` state: hence the `joints` layout on both sides.
     """
-    from tests.fixtures.sessions import build_session
-
     from .conftest import Server
 
-    session = build_session(tmp_path / "s.mcap", cameras=("overhead", "third_person", "wrist"), retarget=True,
-                            seconds=3)
-    root = tmp_path / "exported"
-    export = subprocess.run([str(BIN / "levr"), "export", str(session), "--repo-id", "local/levr_act",
-                             "--root", str(root), "--preset", "joints"], capture_output=True, text=True, env=ENV,
-                            timeout=600)
-    assert export.returncode == 0, export.stderr
-    train = subprocess.run(
-        [str(BIN / "lerobot-train"), "--dataset.repo_id=local/levr_act", f"--dataset.root={root}",
-         "--dataset.video_backend=pyav", "--policy.type=act", "--policy.device=cpu",
-         "--policy.pretrained_backbone_weights=null", "--policy.push_to_hub=false", "--steps=2", "--batch_size=2",
-         "--num_workers=0", f"--output_dir={tmp_path / 'train'}", "--wandb.enable=false", "--save_freq=2"],
-        capture_output=True, text=True, env=ENV, timeout=600, cwd=tmp_path)
-    assert train.returncode == 0, (train.stdout + train.stderr)[-3000:]
-    checkpoint = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
-    assert json.loads((checkpoint / "config.json").read_text())["type"] == "act"
+    checkpoint = tiny_act
     server = Server(tmp_path)
     try:
         res = run_cli([str(BIN / "lerobot-rollout"), "--strategy.type=base", f"--policy.path={checkpoint}",

@@ -58,7 +58,7 @@ def test_verdict_and_numbers_a_lab_reads(page) -> None:
     assert "retarget arm holds</td><td class=\"num\">10 of" in rich
     assert "no_ik_solution 10" in rich and "optimizer_failed 10" in rich
     assert "arm recv→sent" in rich and "<td class=num>0.90</td>" in rich
-    assert "marked SUCCESS" in rich
+    assert re.search(r"outcome</td><td class=\"num\">SUCCESS", rich) and "the operator judged it: cube in bin" in rich
     assert "keep" in clean[:300]
 
 

@@ -9,7 +9,7 @@ Unity world the headset reports with the reference's VR→base matrix M (Unity �
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -131,7 +131,9 @@ class Motion:
 
 
 def orange_cube(**kwargs) -> Motion:
-    """Pick the orange cube from the table and drop it into the blue bin, then come back (≈12 s).
+    """The orange-cube task as a gesture (≈12 s): reach, close, carry, open — the stand-in's script that the
+    protocol, retargeting and embodiment tests share. Its hand stops above the cube and never lifts it:
+    `pick_cube` is the one that does.
 
     Displacements assume the robot starts at the XHand home pose with the cube ahead and below
     the palm and the bin to the robot's right (−y).
@@ -153,6 +155,49 @@ def orange_cube(**kwargs) -> Motion:
     return Motion(k, **kwargs)
 
 
+def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int | None = None, **kwargs) -> Motion:
+    """Pick the orange cube from the table and drop it into the blue bin, then come back (12.5 s) — the
+    motion `levr collect` and the demo use, measured to succeed (docs/evaluation.md).
+
+    Written for the Franka + XHand at its home pose with the cube at the scene's spot (ahead, to
+    the left) and the bin to the right (−y): the palm turns down (pronation 90°) on the way, the
+    hand comes down over the cube with its fingers pointing right, closes around it, lifts, carries
+    it over the bin and opens. Measured in lockstep (`levr collect`): the cube ends in the bin.
+    `cube_offset_m`: where the cube lies relative to the scene's spot (robot base x, y) — the
+    operator sees it and reaches there. `variation`: a seed for how this operator differs from the
+    script on this attempt (pace, aim, depth, drop point); None is the script itself.
+    """
+    op, re, gr = H.OPEN, H.RELAXED, H.grasp_pose()
+    dx, dy = cube_offset_m
+    pace, aim, depth, drop = 1.0, np.zeros(2), 0.0, np.zeros(2)
+    if variation is not None:
+        rng = np.random.default_rng([0x0BE7, int(variation)])
+        pace = rng.uniform(0.92, 1.08)  # slower or quicker than the script
+        aim = rng.normal(0.0, 0.004, 2)  # where the palm ends up over the cube (m)
+        depth = rng.normal(0.0, 0.004)  # how far the hand comes down around it (m)
+        drop = rng.uniform(-0.015, 0.015, 2)  # where over the bin the hand opens (m)
+    gx, gy, gz = 0.168 + dx + aim[0], 0.209 + dy + aim[1], -0.467 + depth  # wrist over the cube
+    bx, by, bz = 0.183 + drop[0], -0.131 + drop[1], -0.362  # wrist over the bin
+    pro = 90.0  # palm down
+    k = [
+        Keyframe(0.0, (0.0, 0.0, 0.0), 0.0, re),
+        Keyframe(0.5, (0.0, 0.0, 0.0), 0.0, re),
+        Keyframe(2.5, (gx, gy, gz + 0.08), 0.0, op, pro),  # over the cube, palm turning down, hand opening
+        Keyframe(3.7, (gx, gy, gz), 0.0, op, pro),  # down around it
+        Keyframe(4.7, (gx, gy, gz), 0.0, gr, pro),  # close the grasp
+        Keyframe(5.7, (gx, gy, gz + 0.15), 0.0, gr, pro),  # lift
+        Keyframe(6.5, (gx, gy, gz + 0.15), 0.0, gr, pro),
+        Keyframe(8.5, (bx, by, bz), 0.0, gr, pro),  # carry over the bin
+        Keyframe(9.3, (bx, by, bz), 0.0, gr, pro),
+        Keyframe(10.1, (bx, by, bz), 0.0, op, pro),  # release
+        Keyframe(11.8, (0.0, 0.0, 0.0), 0.0, re),  # back home
+        Keyframe(12.5, (0.0, 0.0, 0.0), 0.0, re),
+    ]
+    if pace != 1.0:
+        k = [replace(f, t_s=f.t_s * pace) for f in k]
+    return Motion(k, **kwargs)
+
+
 def pinch_cycle(**kwargs) -> Motion:
     """The wrist still, the thumb touching each finger in turn, with open hand in between (≈9 s)."""
     k = [Keyframe(0.0, (0.0, 0.0, 0.0), 0.0, H.OPEN)]
@@ -167,4 +212,4 @@ def pinch_cycle(**kwargs) -> Motion:
     return Motion(k, **kwargs)
 
 
-MOTIONS = {"orange_cube": orange_cube, "pinch_cycle": pinch_cycle}
+MOTIONS = {"orange_cube": orange_cube, "pick_cube": pick_cube, "pinch_cycle": pinch_cycle}

@@ -21,6 +21,7 @@ from levr_log.embodiment import DEFAULT, Robot, load_embodiment
 from levr_log.embodiment.sim import scene_xml
 from levr_log.errors import UserError
 from levr_log.robot.backends.base import BackendConfig, EmbodiedBackend, Reading, register_backend
+from levr_log.sim.task import CubeScene, cube_start, place_cube
 
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -38,6 +39,7 @@ class SimConfig(BackendConfig):
     keyframe: str = "home"  # initial state
     q_arm_start: tuple[float, ...] = ()  # overrides the keyframe's arm joints (rad)
     embodiment: str = DEFAULT  # a built-in name or a YAML file
+    cube_seed: int | None = None  # the orange cube's randomised start (levr_log/sim/task.py); None: the scene's
 
 
 @register_backend(SimConfig)
@@ -74,6 +76,10 @@ class SimBackend(EmbodiedBackend):
         base = self.robot.spec.arm.base_link
         self._base = m.body(base).id if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, base) >= 0 else 0
         self._t0_ns = 0
+        # The device clock: host monotonic at start + sim time, like a robot synced to this host;
+        # lockstep collection sets this, and the device clock is the sim's alone.
+        self.sim_clock = False
+        self._cube_scene: CubeScene | None = None
         # Contiguous addresses (the generated scene's order) index as slices: a view, not a gather.
         self._arm_qadr, self._arm_dadr, self._hand_qadr, self._hand_dadr, self._arm_act, self._hand_act = (
             _as_slice(a) for a in (self._arm_qadr, self._arm_dadr, self._hand_qadr, self._hand_dadr,
@@ -90,7 +96,10 @@ class SimBackend(EmbodiedBackend):
             d.qpos[self._arm_qadr] = self.config.q_arm_start
             d.ctrl[self._arm_act] = self.config.q_arm_start
         mujoco.mj_forward(m, d)
-        self._t0_ns = time.monotonic_ns()
+        if self.config.cube_seed is not None:
+            scene = self.cube_scene()
+            place_cube(m, d, scene, cube_start(scene, self.config.cube_seed))
+        self._t0_ns = 0 if self.sim_clock else time.monotonic_ns()
         return self.read()
 
     def command(self, q_arm: np.ndarray, dq_arm: np.ndarray, q_hand: np.ndarray, dq_hand: np.ndarray) -> None:
@@ -130,6 +139,15 @@ class SimBackend(EmbodiedBackend):
 
     def sim_time_ns(self) -> int:
         return round(self.data.time * 1e9)
+
+    def cube_scene(self) -> CubeScene:
+        """The orange-cube task's geometry in this scene (UserError if the scene has no such task)."""
+        if self._cube_scene is None:
+            try:
+                self._cube_scene = CubeScene.of(self.model)
+            except KeyError as e:
+                raise UserError(f"{self.robot.name}'s scene has no orange-cube task: no {e} in it") from None
+        return self._cube_scene
 
     def scene_xml(self) -> str:
         return self._xml

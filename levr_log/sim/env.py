@@ -1,0 +1,172 @@
+"""The orange-cube task as a step-by-step environment: what a policy sees and what its actions do.
+
+One `step` is one frame of the exported dataset: the action (the embodiment's arm + end-effector
+joint targets, the `levr` preset's `action`) goes through the same limit check as `levr serve-robot`
+and the 1 kHz Ruckig-smoothed control loop steps MuJoCo up to the next 1/fps instant of simulated
+time — the instants the export's grid of a sim session uses (levr_log/render/timeline.py), so step k
+ends where dataset frame k+1 was drawn. An action the robot server would refuse (wrong length, not
+finite, outside the joint limits) is refused here too: the loop keeps its previous target (the arm
+holds), never zeros, and the refusal is counted. The observation is the `levr` preset's
+`observation.state` and the scene's cameras drawn by levr's renderer from the sim state, at the
+dataset's size. `OutcomeWatch` decides the episode on every control tick, as collection does.
+
+No gym in here: the LeRobot env plugin (plugins/lerobot_env_levr) wraps this class.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from levr_log.embodiment import DEFAULT, Robot, load_embodiment
+from levr_log.embodiment.limits import OutOfLimits
+from levr_log.export.presets import preset
+from levr_log.render.renderer import SceneRenderer, load_scene
+from levr_log.render.timeline import frame_sim_ns
+from levr_log.render.views import DEFAULT_HEIGHT, DEFAULT_WIDTH, View, scene_views
+from levr_log.robot.backends.sim import SimBackend, SimConfig
+from levr_log.robot.client import InvalidTarget, checked
+from levr_log.robot.control import ControlLoop, Tick
+from levr_log.sim.task import Outcome, OutcomeWatch
+
+DEFAULT_FPS = 30  # the export's
+
+
+@dataclass(frozen=True)
+class CubeEnvConfig:
+    embodiment: str = DEFAULT
+    fps: int = DEFAULT_FPS
+    width: int = DEFAULT_WIDTH
+    height: int = DEFAULT_HEIGHT
+    episode_steps: int | None = None  # steps after reset without success → failure; None: no limit
+
+
+@dataclass
+class StepResult:
+    state: np.ndarray  # float32, the `levr` preset's observation.state
+    images: dict[str, np.ndarray]  # view name → H×W×3 uint8
+    outcome: Outcome | None  # decided during this step (once per episode)
+    refused: str | None  # why the action was refused (the arm held its previous target)
+
+
+@dataclass
+class Counters:
+    steps: int = 0
+    refused: int = 0
+    reasons: dict[str, int] = field(default_factory=dict)
+
+
+class CubeEnv:
+    """reset(seed) → StepResult; step(action) → StepResult. Same seed and actions → same states."""
+
+    def __init__(self, config: CubeEnvConfig | None = None, robot: Robot | None = None) -> None:
+        self.config = config or CubeEnvConfig()
+        self.robot = robot if robot is not None else load_embodiment(self.config.embodiment)
+        self.preset = preset("levr", self.robot)
+        self.arm_dof, self.ee_dof = self.robot.arm_dof, self.robot.ee_dof
+        self.backend = SimBackend(SimConfig(embodiment=self.config.embodiment), self.robot)
+        self.scene = self.backend.cube_scene()  # UserError if this embodiment's scene has no cube task
+        self.arm_limits, self.hand_limits = self.backend.limits()
+        self.views: list[View] = scene_views(self.config.width, self.config.height, float(self.config.fps))
+        self._renderer = SceneRenderer(load_scene(self.backend.scene_xml(), self.views), self.views)
+        self.period_ns = round(1e9 / self.backend.rate_hz)
+        self.loop: ControlLoop | None = None
+        self.watch: OutcomeWatch | None = None
+        self.seed: int | None = None
+        self.frame = 0
+        self.counters = Counters()
+        self.last_images: dict[str, np.ndarray] = {}
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.preset.state_names)
+
+    @property
+    def action_dim(self) -> int:
+        return self.arm_dof + self.ee_dof
+
+    @property
+    def action_low(self) -> np.ndarray:
+        return np.concatenate([self.arm_limits.q_min, self.hand_limits.q_min]) if self.ee_dof else self.arm_limits.q_min
+
+    @property
+    def action_high(self) -> np.ndarray:
+        return np.concatenate([self.arm_limits.q_max, self.hand_limits.q_max]) if self.ee_dof else self.arm_limits.q_max
+
+    def reset(self, seed: int) -> StepResult:
+        """The scene at its home pose with the cube's start for `seed`, the arm held there."""
+        self.backend.config = replace(self.backend.config, cube_seed=int(seed))
+        # No watchdog: it runs on the host clock, and stepping here is paced by the caller.
+        self.loop = ControlLoop(self.backend, self.arm_limits, self.hand_limits, realtime=False, watchdog_s=math.inf)
+        first = self.loop.begin()
+        self.watch = OutcomeWatch(self.scene, time_limit_s=self._time_limit_s())
+        self.seed, self.frame, self.counters = int(seed), 0, Counters()
+        self.watch.update(self._sim_ns(first), self.backend.data.qpos)
+        return self._observe(first, None, None)
+
+    def step(self, action: object) -> StepResult:
+        if self.loop is None or self.watch is None:
+            raise RuntimeError("reset() first")
+        refused = self._submit(action)
+        end_ns = int(frame_sim_ns(np.array([self.frame + 1]), self.config.fps, self.period_ns)[0])
+        outcome = None
+        tick = self.loop.latest
+        while self._sim_ns(tick) < end_ns:
+            tick = self.loop.step_once()
+            decided = self.watch.update(self._sim_ns(tick), tick.sim.qpos)
+            outcome = outcome or decided
+        self.frame += 1
+        self.counters.steps += 1
+        return self._observe(tick, outcome, refused)
+
+    def render(self) -> np.ndarray:
+        """The third-person view of the last observation (RGB)."""
+        name = "third_person" if "third_person" in self.last_images else self.views[0].name
+        return self.last_images[name]
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    # -- internals -------------------------------------------------------------------------------
+    def _time_limit_s(self) -> float | None:
+        """The limit the watch reaches on the last tick of step `episode_steps`, not a tick sooner
+        or later (half a period before that step's end, whatever the float rounding)."""
+        n = self.config.episode_steps
+        if n is None:
+            return None
+        end_ns = int(frame_sim_ns(np.array([n]), self.config.fps, self.period_ns)[0])
+        return (end_ns - self.period_ns // 2) / 1e9
+
+    def _submit(self, action: object) -> str | None:
+        """The action to the loop as `serve-robot` would take it, or why it was refused."""
+        assert self.loop is not None
+        try:
+            a = checked(action, self.action_dim, "action")
+            arm, _ = self.arm_limits.check(a[: self.arm_dof], False)
+            hand = self.hand_limits.check(a[self.arm_dof :], False)[0] if self.ee_dof else None
+        except (InvalidTarget, OutOfLimits) as e:
+            reason = str(e).split(":")[0] if isinstance(e, OutOfLimits) else "invalid"
+            self.counters.refused += 1
+            self.counters.reasons[reason] = self.counters.reasons.get(reason, 0) + 1
+            return str(e)
+        self.loop.submit(1, arm, hand)
+        return None
+
+    def _sim_ns(self, tick: Tick) -> int:
+        assert tick.sim is not None
+        return int(tick.sim.sim_ns)
+
+    def _observe(self, tick: Tick, outcome: Outcome | None, refused: str | None) -> StepResult:
+        s = tick.sample
+        parts = [s.q, s.dq, s.T_base_ee.ravel(order="F")]
+        if self.ee_dof:
+            parts += [s.hand_q, s.hand_effort]
+        state = np.concatenate(parts).astype(np.float32)
+        assert tick.sim is not None
+        self.last_images = self._renderer.render(tick.sim.qpos)
+        return StepResult(state, self.last_images, outcome, refused)
+
+
+__all__ = ["DEFAULT_FPS", "CubeEnv", "CubeEnvConfig", "StepResult"]

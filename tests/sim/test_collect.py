@@ -1,0 +1,129 @@
+"""Lockstep collection: the stand-in's orange-cube demonstration through the real receive,
+retarget and control path on simulation time, judged by the scene."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from levr_log.log import LogFile, topics
+from levr_log.log.pb import levr_pb2 as pb
+from levr_log.robot.backends.sim import SimBackend, SimConfig
+from levr_log.sim.collect import COLLECT_METADATA, CollectConfig, collect_episode
+from levr_log.sim.live import OutcomeTap, scene_of
+from levr_log.sim.task import cube_start
+
+_EV = pb.SessionEvent
+START_WALL_NS = 1_800_000_000_000_000_000
+
+
+def _events(path: Path) -> list[tuple[int, int, str, str]]:
+    with LogFile(path) as lf:
+        return [(m.log_time_ns, m.msg.kind, m.msg.text, m.msg.source) for m in lf.messages([topics.SESSION_EVENTS])]
+
+
+@pytest.fixture(scope="module")
+def episode(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("collect") / "seed0.mcap"
+    r = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, out)
+    assert r.path == out and out.exists() and not list(out.parent.glob(".*.partial"))
+    return out
+
+
+def test_the_seeded_demonstration_puts_the_cube_in_the_bin(episode: Path):
+    ev = _events(episode)
+    kinds = [k for _, k, _, _ in ev]
+    assert kinds.count(_EV.SUCCESS) == 1 and _EV.FAILURE not in kinds
+    t_success = next(t for t, k, _, _ in ev if k == _EV.SUCCESS)
+    t_start = next(t for t, k, _, _ in ev if k == _EV.EPISODE_START)
+    t_end = next(t for t, k, _, _ in ev if k == _EV.EPISODE_END)
+    assert t_start < t_success < t_end  # the outcome falls inside the episode export reads
+    with LogFile(episode) as lf:
+        meta = json.loads(lf.metadata()[COLLECT_METADATA]["result"])
+        assert meta["outcome"] == "success" and meta["counters"]["sent"] == meta["frames"]
+        # The cube really is in the bin at the end, by the logged state, and it started where the seed says.
+        states = list(lf.messages([topics.SIM_STATE]))
+        scene = SimBackend(SimConfig()).cube_scene()
+        first, last = np.array(states[0].msg.qpos), np.array(states[-1].msg.qpos)
+        assert np.allclose(first[scene.cube_qadr : scene.cube_qadr + 7], cube_start(scene, 0), atol=1e-3)
+        assert scene.in_bin(scene.cube_p(last))
+        # Every sim tick is logged (cameras are drawn from them), with the raw Quest lines before retargeting.
+        ticks = [m.msg.tick for m in states]
+        assert np.all(np.diff(ticks) == 1)
+        assert set(lf.topics) >= {topics.VR_RAW, topics.VR_RIGHT_HAND, topics.RETARGET_ARM, topics.ROBOT_ARM_COMMAND,
+                             topics.ROBOT_ARM_STATE, topics.ROBOT_HAND_STATE}
+
+
+def test_same_seed_same_bytes_even_beside_cpu_hogs(episode: Path, tmp_path: Path):
+    # Niced, so they take CPU from the threads' hand-offs without starving the run itself (at equal
+    # priority on 2 cores each of ~1700 frame hand-offs waits out a time slice: minutes per episode).
+    hogs = [subprocess.Popen([sys.executable, "-c", "import os; os.nice(10)\nwhile True: pass"]) for _ in range(2)]
+    try:
+        again = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, tmp_path / "seed0.mcap")
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    assert again.path.read_bytes() == episode.read_bytes()
+
+
+def test_cli_collects_and_refuses_to_overwrite(tmp_path: Path):
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    run = lambda *a: subprocess.run([sys.executable, "-m", "levr_log.cli", "collect", *a],  # noqa: E731
+                                    capture_output=True, text=True, timeout=600, env=env)
+    r = run("--out", str(tmp_path), "--episodes", "1", "--seed", "5", "--json")
+    assert r.returncode == 0, r.stderr
+    line = json.loads(r.stdout.strip().splitlines()[-1])
+    assert line["seed"] == 5 and line["outcome"] in ("success", "failure") and Path(line["path"]).exists()
+    again = run("--out", str(tmp_path), "--episodes", "2", "--seed", "4")
+    assert again.returncode != 0 and "Traceback" not in again.stderr
+    assert "episode_00005.mcap already exists" in again.stderr
+    assert not (tmp_path / "episode_00004.mcap").exists()  # refused before anything ran
+
+
+def test_live_outcome_tap_records_one_verdict_from_the_sim_state():
+    b = SimBackend(SimConfig())
+    b.start()
+    scene = scene_of(b.scene_xml())
+    assert scene is not None
+    put: list = []
+    seen: list = []
+    tap = OutcomeTap(scene, lambda *a: put.append(a), lambda *a: seen.append(a[0]))
+    m, d = b.model, b.data
+    pose = scene.cube_home.copy()
+    pose[:2] = (scene.bin_lo + scene.bin_hi) / 2
+    pose[2] = scene.bin_top_z + 0.03
+    d.qpos[scene.cube_qadr : scene.cube_qadr + 7] = pose
+    for i in range(2000):
+        mujoco.mj_step(m, d)
+        tap(topics.SIM_STATE, pb.SimState(tick=i, sim_time_ns=round(d.time * 1e9), qpos=d.qpos.tolist()), 10_000 + i)
+    assert len(seen) == 2000  # every message still reaches the teleop tap behind it
+    assert len(put) == 1
+    topic, ev, mono = put[0]
+    assert topic == topics.SESSION_EVENTS and ev.kind == _EV.SUCCESS and ev.source == "sim" and mono > 10_000 + 500
+    assert scene_of("<mujoco><worldbody/></mujoco>") is None  # a scene without the task: no verdicts
+
+
+def test_a_failed_attempt_exports_as_a_failure(tmp_path: Path, monkeypatch):
+    """The operator reaches 30 cm beside the cube: no grasp, FAILURE at the time limit — seconds after
+    the episode (the teleoperated part) ended — and the episode still exports, with that outcome."""
+    import levr_log.sim.collect as C
+    from levr_log.capture.sim_quest.motion import pick_cube
+    from levr_log.export.run import ExportRequest, export
+
+    monkeypatch.setattr(C, "pick_cube", lambda **kw: pick_cube(**{**kw, "cube_offset_m": (0.0, -0.3)}))
+    r = collect_episode(CollectConfig(), 2, tmp_path / "miss.mcap")
+    assert r.outcome.kind == "failure" and "time limit" in r.outcome.reason
+    ev = _events(r.path)
+    t_end = next(t for t, k, _, _ in ev if k == _EV.EPISODE_END)
+    t_fail = next(t for t, k, _, _ in ev if k == _EV.FAILURE)
+    assert t_fail > t_end + 2e9
+    res = export(ExportRequest([r.path], repo_id="local/miss", root=tmp_path / "ds"))
+    assert [e.outcome for e in res.episodes] == ["failure"]
