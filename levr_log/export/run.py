@@ -6,7 +6,8 @@ While it runs everything lives next to the destination ROOT, in ROOT.partial/:
     state.json      fingerprint of inputs + parameters; `--resume` refuses a different one
     derived/        retargeting computed on the fly (`--params`)
     shards/NNNN/    one finalized LeRobot dataset per session; `NNNN.done` marks it complete
-    merged/         the shards merged by LeRobot's aggregate (videos copied, never re-encoded)
+    tree/           past MERGE_GROUP shards: groups of shards merged in parallel tasks, level by level
+    merged/         the shards (or groups) merged by LeRobot's aggregate (videos copied, never re-encoded)
 
 ROOT.partial has no meta/info.json, so LeRobot cannot load it; only a merged dataset that passed
 validation is renamed to ROOT, and an existing ROOT (`--overwrite`) is replaced only at that moment.
@@ -40,7 +41,7 @@ from levr_log.export.presets import preset as make_preset
 from levr_log.export.report import Reporter
 from levr_log.export.retarget_bridge import params_identity
 from levr_log.export.streams import ACTION_SOURCES, derived_kind, derived_source_hash, load_session
-from levr_log.export.workers import Workers
+from levr_log.export.workers import EngineWorkers, Workers
 from levr_log.export.writer import CameraSource, Encoding, ShardJob, quiet_codecs
 from levr_log.log import LogFile, graceful_signals, topics
 from levr_log.log.metadata import RENDER_METADATA, file_sha256
@@ -49,6 +50,12 @@ INCOMPLETE_NOTE = """This directory is an INCOMPLETE levr export, not a dataset.
 Finish it by running the same `levr export` command again with --resume;
 delete it to start over. Finished sessions are under shards/.
 """
+
+
+# LeRobot's aggregate appends every shard's video to the current output file by rewriting that file,
+# so one merge of n shards costs more than n times a shard: 300 merged in one go took 259 s, in groups
+# of 30 then the 10 groups 61.6 s + 8.5 s (benchmarks/b13_ray.py) — and the groups are parallel tasks.
+MERGE_GROUP = 32
 
 
 class ExportInterrupted(UserError):
@@ -73,6 +80,8 @@ class ExportRequest:
     overwrite: bool = False
     resume: bool = False
     skip_invalid: bool = False
+    ray: str | None = None  # a Ray cluster's address (levr_log/batch): scans, shards and the merge run on it
+    merge_group: int = MERGE_GROUP  # shards merged per task of the merge tree (see _merge_tree)
 
     @property
     def partial(self) -> Path:
@@ -153,11 +162,18 @@ def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult
             shutil.rmtree(partial, ignore_errors=True)  # nothing worth resuming: leave no trace
         raise
     except KeyboardInterrupt:
-        done = len(list((partial / "shards").glob("*.done"))) if (partial / "shards").exists() else 0
         raise ExportInterrupted(
-            f"interrupted: {done} of {len(req.sessions)} session(s) are exported in {partial} (marked INCOMPLETE); "
-            "run the same command with --resume to finish"
+            f"interrupted: {_done(req, partial)} of {len(req.sessions)} session(s) are exported in {partial} "
+            "(marked INCOMPLETE); run the same command with --resume to finish"
         ) from None
+    except OSError as e:  # disk full, file too large: nothing is published, finished shards are kept
+        kept = _done(req, partial)
+        if fresh and not kept:
+            shutil.rmtree(partial, ignore_errors=True)
+        then = (f"{kept} of {len(req.sessions)} session(s) are exported in {partial} (marked INCOMPLETE); free some "
+                "space and run the same command with --resume") if partial.exists() else "free some space and run it again"
+        raise UserError(f"writing the dataset failed ({e.strerror or e}): nothing was published at {req.root}; {then}") \
+            from None
     finally:
         rep.close()
 
@@ -171,7 +187,7 @@ def _run(req: ExportRequest, rules: Rules, partial: Path, rep: Reporter, t0: flo
         for i, files in rendered.items():
             derived[i] = derived.get(i, ()) + files
     scan_args = [(i, Path(s), derived.get(i, ()), sha256, req, rules, partial) for i, s in enumerate(req.sessions)]
-    with Workers(req.workers, len(scan_args)) as pool:
+    with (Workers(req.workers, len(scan_args)) if req.ray is None else EngineWorkers(req.ray)) as pool:
         result = _run_with(req, rules, partial, rep, params, scan_args, pool)
     result.wall_s, result.cpu_s = time.perf_counter() - t0, _cpu_s() - c0  # workers reaped: their CPU counts
     return result
@@ -226,10 +242,11 @@ def _run_with(req, rules, partial, rep, params, scan_args, pool: Workers) -> Exp
                     int(p.ticks_ns[0]))
         for s in scans for p, task, outcome, label in s.episodes
     ]
+    shards = _merge_tree(pool, [j.root for j in jobs], req.repo_id, partial / "tree", max(2, req.merge_group), rep)
     rep.phase("merging and validating", 1)
     merged = partial / "merged"
     record = _provenance(req, rules, preset.name, scans, episodes, refused, fingerprint, params)
-    report = pool.call(_finish, ([j.root for j in jobs], req.repo_id, merged, record, [e.frames for e in episodes]))
+    report = pool.call(_finish, (shards, req.repo_id, merged, record, [e.frames for e in episodes]))
     rep.advance(1)
     _promote(merged, req.root, partial)
     return ExportResult(
@@ -385,6 +402,27 @@ def _finish(args):
     return validate_dataset(merged, repo_id, lengths)
 
 
+def _merge_tree(pool: Workers, shards: list[Path], repo_id: str, tree: Path, group: int, rep: Reporter) -> list[Path]:
+    """Merge shards in order, `group` at a time, one task per group, level after level, until one
+    merge of at most `group` datasets is left (for _finish). The grouping depends only on the shard
+    count, so every engine and worker count gives the same dataset."""
+    shutil.rmtree(tree, ignore_errors=True)
+    level = 0
+    while len(shards) > group:
+        outs = [tree / f"L{level}-{g:04d}" for g in range(0, len(shards), group)]
+        rep.phase(f"merging {len(shards)} shards in groups of {group}", len(outs))
+        pool.map(_merge_one, [(shards[g * group:(g + 1) * group], f"{repo_id}-L{level}-{g:04d}", o)
+                              for g, o in enumerate(outs)], rep)
+        shards, level = outs, level + 1
+    return shards
+
+
+def _merge_one(args) -> Path:
+    shards, repo_id, out = args
+    _merge(shards, repo_id, out)
+    return out
+
+
 def _merge(shards: list[Path], repo_id: str, out: Path) -> None:
     from lerobot.datasets.aggregate import aggregate_datasets
 
@@ -465,6 +503,10 @@ def _check_request(req: ExportRequest) -> None:
         raise UserError("the same session file is given twice")
     for s in req.sessions:
         LogFile(s).close()
+
+
+def _done(req: ExportRequest, partial: Path) -> int:
+    return len(list((partial / "shards").glob("*.done"))) if (partial / "shards").exists() else 0
 
 
 def _cpu_s() -> float:

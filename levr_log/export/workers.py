@@ -156,3 +156,75 @@ def _drain(queue, rep: Reporter, seen: dict[tuple[int, str], int]) -> None:
 
 
 # -- merge, publish -------------------------------------------------------------------------------
+
+
+class EngineWorkers:
+    """`Workers`' three calls on a batch engine (`--ray`): one task per scan, per shard, and the merge.
+
+    A shard is written under a name of its own attempt and renamed into place when it is final, so a
+    shard task run again after its worker died writes it afresh (LeRobot creates no dataset where one is).
+    """
+
+    def __init__(self, ray: str) -> None:
+        from levr_log.batch import engine
+
+        self._engine = engine(ray=ray)
+        self.n = self._engine.slots
+
+    def __enter__(self) -> EngineWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._engine.close()
+
+    def map(self, fn, args: list, rep: Reporter) -> list:
+        from levr_log.batch import Task
+
+        return self._engine.map([Task(_plain, (fn, a), f"task {i + 1}") for i, a in enumerate(args)], rep.advance)
+
+    def call(self, fn, arg):
+        from levr_log.batch import Task
+
+        return self._engine.map([Task(_plain, (fn, arg), "merge")])[0]
+
+    def write(self, jobs: list[ShardJob], rep: Reporter):
+        from levr_log.batch import Task
+        from levr_log.batch.engine import Tracker
+
+        tasks = [Task(_shard_task, j, j.session.name, j.frames) for j in jobs]
+        track = Tracker(tasks, rep.advance)
+        for i in self._engine.run(tasks, track):
+            if i not in track.refusals:
+                rep.episode_done(jobs[i].index)
+                yield track.results[i]
+        track.outcome(tasks)  # a refused shard: said with its reason, after the others are kept
+
+
+def _plain(fa, progress):
+    fn, arg = fa
+    return fn(arg)
+
+
+def _shard_task(job: ShardJob, progress) -> dict:
+    """Write one shard into `.NNNN.<pid>.partial` and rename it to NNNN once LeRobot finalized it."""
+    import dataclasses
+    import os
+    import shutil
+
+    tmp = job.root.with_name(f".{job.root.name}.{os.getpid()}.partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    seen: dict[str, int] = {}
+
+    def step(label: str, done: int, total: int) -> None:
+        progress(done - seen.get(label, 0))
+        seen[label] = done
+
+    try:
+        result = write_shard(dataclasses.replace(job, root=tmp), step)
+        shutil.rmtree(job.root, ignore_errors=True)  # an earlier attempt that finished after all: same bytes
+        tmp.rename(job.root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    result["index"] = job.index
+    return result

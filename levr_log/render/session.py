@@ -22,11 +22,13 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from levr_log import __version__
+from levr_log.batch.engine import publish
 from levr_log.errors import UserError
 from levr_log.log import LogFile, SessionWriter, topics
 from levr_log.log.images import RAW, image_message
@@ -34,6 +36,9 @@ from levr_log.log.metadata import DERIVED_METADATA, RENDER_METADATA, SCENE_ATTAC
 from levr_log.render.renderer import SceneRenderer, load_scene
 from levr_log.render.timeline import NS, frame_sim_ns, interp_ns
 from levr_log.render.views import View, parse_view, scene_views
+
+if TYPE_CHECKING:
+    from levr_log.batch import Engine
 
 MAX_GAP_NS = 50_000_000
 _PROGRESS_EVERY = 16
@@ -148,7 +153,7 @@ def render_session(
             by_fps.setdefault(v.fps, []).append(v)
         next_k = dict.fromkeys(by_fps, -1)  # -1: not placed yet (set from the first sample)
         interpolated = skipped = 0
-        tmp = out.with_name(f".{out.name}.partial")
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")  # per process: a retried task never shares it
         prev: tuple[int, int, np.ndarray] | None = None
         first_sim = last_sim = None
         pending = 0
@@ -201,7 +206,7 @@ def render_session(
                 w.add_metadata(DERIVED_METADATA, meta[DERIVED_METADATA])
             if progress is not None and pending:
                 progress(pending)
-            os.replace(tmp, out)
+            publish(tmp, out)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -244,6 +249,7 @@ class Job:
     source: Path
     views: tuple[View, ...]
     output: Path
+    frames: int = 0  # expected frames (the progress units)
 
 
 def plan(sessions: Sequence[str | os.PathLike[str]], views: Sequence[View] | None = None,
@@ -260,35 +266,31 @@ def plan(sessions: Sequence[str | os.PathLike[str]], views: Sequence[View] | Non
     for source in map(Path, sessions):
         check_renderable(source)
         vs = tuple(views) if views else tuple(session_views(source))
-        jobs.append(Job(source, vs, output_path(source, out)))
-        total += expected_frames(source, vs)
+        n = expected_frames(source, vs)
+        jobs.append(Job(source, vs, output_path(source, out), n))
+        total += n
     outs = [j.output.resolve() for j in jobs]
     if len(set(outs)) != len(outs):
         raise RenderInputError("two sessions would write the same output file; give them distinct names")
     return jobs, total
 
 
-def _run_job(job: Job) -> RenderResult:
-    return render_session(job.source, job.views, job.output)
+def _job_task(job: Job, progress: Callable[[int], None]) -> RenderResult:
+    return render_session(job.source, job.views, job.output, progress)
 
 
-def render_many(jobs: Sequence[Job], workers: int = 1, progress: Callable[[int], None] | None = None) -> list[RenderResult]:
-    """Run jobs in order (one worker, per-frame progress) or over a process pool (spawned: EGL and
-    forked threads do not mix)."""
-    if workers <= 1 or len(jobs) == 1:
-        return [render_session(j.source, j.views, j.output, progress) for j in jobs]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+def render_many(jobs: Sequence[Job], workers: int = 1, progress: Callable[[int], None] | None = None,
+                engine: Engine | None = None) -> list[RenderResult]:
+    """Run jobs on `engine` (default: this machine, `workers` spawned processes; one: in order, per-frame
+    progress)."""
+    from levr_log.batch import Task
+    from levr_log.batch import engine as local
 
-    results: dict[int, RenderResult] = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_run_job, j): i for i, j in enumerate(jobs)}
-        for fut in as_completed(futures):
-            r = fut.result()
-            results[futures[fut]] = r
-            if progress is not None:
-                progress(sum(r.frames.values()))
-    return [results[i] for i in range(len(jobs))]
+    tasks = [Task(_job_task, j, str(j.source), j.frames) for j in jobs]
+    if engine is not None:
+        return engine.map(tasks, progress)
+    with local(workers=workers) as eng:
+        return eng.map(tasks, progress)
 
 
 def render_to_file(session: Path, out: Path) -> Path:

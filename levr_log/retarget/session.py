@@ -11,15 +11,15 @@ never touches the source.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from levr_log import __version__
+from levr_log.batch.engine import publish
 from levr_log.embodiment import Robot
 from levr_log.embodiment.session import record, session_embodiment
 from levr_log.errors import UserError
@@ -28,6 +28,9 @@ from levr_log.log.metadata import DERIVED_METADATA, EMBODIMENT_METADATA, file_sh
 from levr_log.retarget.metrics import MetricsAccumulator, SessionMetrics
 from levr_log.retarget.params import RetargetParams
 from levr_log.retarget.pipeline import RetargetPipeline
+
+if TYPE_CHECKING:
+    from levr_log.batch import Engine
 
 PARAMS_ATTACHMENT = "retarget_params.yaml"
 METRICS_METADATA = "levr.retarget_metrics"
@@ -44,6 +47,7 @@ class Job:
     params: RetargetParams
     output: Path
     robot: Robot | None = None  # None: the session's own embodiment
+    frames: int = 0  # tracking frames to retarget (the progress units)
 
 
 @dataclass
@@ -113,12 +117,13 @@ def plan(sessions: Sequence[str | os.PathLike[str]], param_sets: Sequence[Retarg
 
         default = (robot or own).spec.params
         for params in param_sets or [load_params(default)]:
-            total += hand_frame_count(source, params)
+            frames = hand_frame_count(source, params)
+            total += frames
             # Another parameter set than the robot's own is named in the file, so outputs never overwrite.
             tagged = len(param_sets or ()) > 1 or params.name != default
             jobs.append(Job(source, params, output_path(source, out, params, tagged=tagged,
                                                         embodiment=robot.name if other else None),
-                            robot if other else None))
+                            robot if other else None, frames))
     return jobs, total
 
 
@@ -151,7 +156,7 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
     }
     pipeline = RetargetPipeline(params, robot)
     acc = MetricsAccumulator(robot.ee_limits.v_max)
-    tmp = out.with_name(f".{out.name}.partial")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")  # per process: a retried task never shares it
     try:
         attachments = {PARAMS_ATTACHMENT: params.to_yaml().encode(), **emb_files}
         with LogFile(src) as f, SessionWriter(tmp, metadata=meta, live=False, attachments=attachments) as w:
@@ -174,7 +179,10 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
             w.add_metadata(METRICS_METADATA, metrics.as_record())
         if progress is not None and pending:
             progress(pending)
-        os.replace(tmp, out)
+        publish(tmp, out)
+    except OSError as e:  # the disk is full, the file too large, the folder gone: nothing is published
+        tmp.unlink(missing_ok=True)
+        raise UserError(f"cannot write {out}: {e.strerror or e}; nothing was written under that name") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -182,34 +190,31 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
                           time.perf_counter() - wall0, time.process_time() - cpu0)
 
 
-def retarget_many(jobs: Sequence[Job], workers: int = 1,
-                  progress: Callable[[int], None] | None = None) -> list[RetargetResult]:
-    """Run jobs in order (workers = 1, with per-frame progress) or over a process pool."""
+def retarget_many(jobs: Sequence[Job], workers: int = 1, progress: Callable[[int], None] | None = None,
+                  engine: Engine | None = None) -> list[RetargetResult]:
+    """Run jobs on `engine` (default: this machine, `workers` processes; one: in order, per-frame progress)."""
+    from levr_log.batch import Task
+    from levr_log.batch import engine as local
+
     outs = [j.output.resolve() for j in jobs]
     if len(set(outs)) != len(outs):
         raise RetargetInputError("two jobs would write the same output file; give the sessions distinct names")
-    if workers <= 1 or len(jobs) == 1:
-        return [retarget_session(j.source, j.params, j.output, progress, j.robot) for j in jobs]
-    results: dict[int, RetargetResult] = {}
-    # spawn, not fork: the parent may run a progress-bar thread, and forked threads deadlock.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_pooled, j.source, j.params, j.output,
-                               (j.robot.to_yaml(), j.robot.name) if j.robot is not None else None): i
-                   for i, j in enumerate(jobs)}
-        for fut in as_completed(futures):
-            r = fut.result()
-            results[futures[fut]] = r
-            if progress is not None:
-                progress(r.metrics.frames)
-    return [results[i] for i in range(len(jobs))]
+    tasks = [Task(_job_task, (j.source, j.params, j.output, (j.robot.to_yaml(), j.robot.name) if j.robot else None),
+                  str(j.source), j.frames) for j in jobs]
+    if engine is not None:
+        return engine.map(tasks, progress)
+    with local(workers=workers) as eng:
+        return eng.map(tasks, progress)
 
 
-def _pooled(source: Path, params: RetargetParams, output: Path, embodiment: tuple[str, str] | None) -> RetargetResult:
-    """A job in a worker process: the embodiment travels as its YAML (kinematic models do not pickle)."""
+def _job_task(job: tuple[Path, RetargetParams, Path, tuple[str, str] | None],
+              progress: Callable[[int], None]) -> RetargetResult:
+    """One job wherever it runs: the embodiment travels as its YAML (kinematic models do not pickle)."""
     from levr_log.embodiment import parse_embodiment
 
+    source, params, output, embodiment = job
     robot = parse_embodiment(embodiment[0], label=embodiment[1]) if embodiment else None
-    return retarget_session(source, params, output, None, robot)
+    return retarget_session(source, params, output, progress, robot)
 
 
 def read_derived(path: str | os.PathLike[str]) -> tuple[dict[str, str], SessionMetrics]:
