@@ -11,7 +11,7 @@ export HF_HUB_OFFLINE ?= 1
 export HF_HUB_DISABLE_TELEMETRY ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test test-busy bench lint proto models venv clean chromium
+.PHONY: demo test test-busy bench soak lint proto models venv clean chromium
 
 venv: $(STAMP)
 
@@ -21,11 +21,11 @@ $(PY):
 	$(PYTHON312) -m venv $(VENV)
 	@set -o pipefail; $(PY) -m pip install --quiet --upgrade pip 2>&1 | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 
-PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr
+PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr plugins/lerobot_env_levr plugins/lerobot_policy_levr_replay
 # The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name).
 $(STAMP): pyproject.toml $(addsuffix /pyproject.toml,$(PLUGINS)) | $(PY)
 	@echo "==> [2/3] installing levr, LeRobot (with a CUDA build of PyTorch: ~6.6 GB) and levr's LeRobot plugins into $(VENV); the first time this takes a few minutes"
-	@set -o pipefail; $(PY) -m pip install --quiet --progress-bar off -e '.[dev]' $(addprefix -e ,$(PLUGINS)) 2>&1 \
+	@set -o pipefail; $(PY) -m pip install --quiet --progress-bar off -e '.[dev,cluster]' $(addprefix -e ,$(PLUGINS)) 2>&1 \
 	  | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 	@touch $@
 	@echo "==> [2/3] installed"
@@ -35,8 +35,8 @@ demo: $(STAMP)
 	$(VENV)/bin/levr demo --out demo_out
 
 test: $(STAMP) chromium
-	@echo "==> [3/3] the test suite (about 16 minutes on 2 cores; the slowest tests run real LeRobot CLIs)"
-	$(PY) -m pytest -q
+	@echo "==> [3/3] the test suite (about 25 minutes on 2 cores; the slowest tests run real LeRobot CLIs and a Ray cluster)"
+	$(PY) -m pytest -q --durations=30
 
 # Both commands beside two CPU hogs: what a slower, busier machine of this kind does to them.
 test-busy: $(STAMP) chromium
@@ -55,6 +55,14 @@ chromium:
 
 bench: $(STAMP)
 	@set -e; for b in benchmarks/b*.py; do echo "== $$b"; $(PY) $$b --quick; done
+
+# Hostile input at volume (≥ 100 000 lines per target) and the long runs: capture at the B1 workload and
+# serve-robot under a 70 Hz client, SOAK_MINUTES each (the full soak: make soak SOAK_MINUTES=30).
+SOAK_MINUTES ?= 5
+soak: $(STAMP)
+	$(PY) benchmarks/b10_fuzz.py
+	$(PY) benchmarks/b11_soak.py --minutes $(SOAK_MINUTES)
+	$(PY) benchmarks/b9_crash.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -11,6 +11,11 @@ import typer
 
 from levr_log.errors import UserError
 
+_RAY_HELP = ("Run on a Ray cluster, one task per session: auto (the cluster `ray start` made), local (an "
+             "in-process one) or HOST:PORT of its head. Inputs and outputs must be on a path every node sees.")
+_CATALOG_HELP = "Take the sessions from this `levr catalog` Parquet file (with --where) instead of arguments."
+_WHERE_HELP = "SQL condition on the catalog's columns, evaluated by DuckDB, e.g. \"verdict = 'keep' AND task LIKE '%cube%'\"."
+
 app = typer.Typer(
     name="levr",
     help="Record VR teleoperation losslessly, re-retarget offline, export LeRobot datasets, replay.",
@@ -62,8 +67,13 @@ def recover(
     )
     if r.chunks_damaged:
         console.print(f"skipped {r.chunks_damaged} damaged chunks")
-    if r.complete:
+    if r.messages_undeclared:
+        console.print(f"dropped {r.messages_undeclared} messages of intact chunks: their channels were declared "
+                      "only in a damaged chunk and the file has no summary repeating them")
+    if r.complete and not r.chunks_damaged:
         console.print("the input was complete; nothing was lost")
+    elif r.complete:
+        console.print("the input ran to its end")
     else:
         console.print(f"read {r.bytes_read} of {r.bytes_in} bytes; the rest was an incomplete chunk or tail")
     for topic, n in sorted(r.per_topic.items()):
@@ -117,6 +127,8 @@ def view(
 def report(
     files: Annotated[list[Path], typer.Argument(help="Session MCAP files, one section each, and any derived files (e.g. `levr render` cameras), which join their session.")],
     out: Annotated[Path, typer.Option(help="The HTML file to write.")] = Path("report.html"),
+    workers: Annotated[int, typer.Option(min=1, help="Sessions summarised in parallel (processes).")] = 1,
+    ray: Annotated[str | None, typer.Option(help=_RAY_HELP)] = None,
 ) -> None:
     """Write a self-contained HTML report: tracking rate and jitter, dropouts, camera drops, latency,
     retarget quality, joint-limit proximity, camera thumbnails and a keep/check/discard verdict.
@@ -127,7 +139,8 @@ def report(
     from levr_log.ui import console
     from levr_log.viz.report import report as do_report
 
-    r = do_report(files, out)
+    with _engine(ray, workers) as eng:
+        r = do_report(files, out, eng)
     for name, verdict, duration_s, figures in r.sessions:
         console.print(f"  {name}: {duration_s:.1f} s, {verdict} ({len(figures)} plots)")
     console.print(f"wrote {r.out}")
@@ -147,6 +160,7 @@ def serve_robot(
     embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="sim: the robot to simulate, a built-in (`levr embodiments`) or a YAML file (default franka_xhand).")] = None,
     robot_config: Annotated[Path | None, typer.Option(help="lerobot: YAML of the LeRobot robot config's fields (port, id, use_degrees, ...).")] = None,
     rate_hz: Annotated[float | None, typer.Option(help="lerobot: control rate, one bus read and write per period (default 50).")] = None,
+    cube_seed: Annotated[int | None, typer.Option(help="sim: start the orange cube where this seed puts it (as levr collect and the levr_cube env do).")] = None,
 ) -> None:
     """Serve the robot I/O protocol (reference-compatible, plus levr's extensions) over a 1 kHz Ruckig loop.
 
@@ -162,7 +176,8 @@ def serve_robot(
     server = build_server(backend, host=host, port=port, secret=secret, clamp=clamp, realtime=realtime,
                           log_path=str(log) if log else None, limits_path=str(limits) if limits else None,
                           robot_ip=robot_ip, embodiment=embodiment,
-                          robot_config=str(robot_config) if robot_config else None, rate_hz=rate_hz)
+                          robot_config=str(robot_config) if robot_config else None, rate_hz=rate_hz,
+                          cube_seed=cube_seed)
     serve_until_interrupted(server, say=lambda s: console.print(s, soft_wrap=True))
 
 
@@ -213,6 +228,7 @@ def teleop(
     tcp_port: Annotated[int, typer.Option(help="Quest TCP port (0: any free port).")] = 8000,
     udp_port: Annotated[int, typer.Option(help="Quest UDP port (-1: none).")] = 9000,
     bind: Annotated[str, typer.Option(help="Address the Quest receiver listens on.")] = "127.0.0.1",
+    allow: Annotated[list[str] | None, typer.Option(help="Take Quest packets only from this address (repeatable); others are dropped and counted.")] = None,
     key_clutch: Annotated[bool, typer.Option(help="Space/c toggles the clutch when stdin is a terminal.")] = True,
     embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="The robot: a built-in (`levr embodiments`) or a YAML file (default: the one the robot server runs, else franka_xhand).")] = None,
     inline_retarget: Annotated[bool, typer.Option("--inline-retarget", help="Retarget on the receiver's thread instead of a process of its own (for comparison; slower under load).")] = False,
@@ -225,14 +241,16 @@ def teleop(
 
     Example: levr teleop --out so101.mcap --robot lerobot:so101_follower --robot-config so101.yaml
     """
-    from levr_log.capture.quest.server import QuestServerConfig
+    from levr_log.capture.quest.server import QuestServerConfig, exposure_warning, parse_allow
     from levr_log.live import TeleopConfig, ready_line, run_teleop, summary_lines
     from levr_log.ui import console
 
     cfg = TeleopConfig(out=out, robot=robot, robot_config=str(robot_config) if robot_config else None,
                        params=params, embodiment=embodiment, secret=secret, task=task, cameras=camera or [],
                        sim_cameras=sim_cameras, duration_s=duration, key_clutch=key_clutch, retarget_process=not inline_retarget,
-                       quest=QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=None if udp_port < 0 else udp_port))
+                       quest=QuestServerConfig(bind=bind, tcp_port=tcp_port, udp_port=None if udp_port < 0 else udp_port,
+                                               allow=parse_allow(allow)))
+    _warn_exposed(exposure_warning(cfg.quest))
 
     def ready(cap) -> None:
         console.print(ready_line(cap, cfg), soft_wrap=True)
@@ -252,6 +270,7 @@ def capture(
     tcp_port: Annotated[int, typer.Option(help="TCP port for the headset (0: any free port).")] = 8000,
     udp_port: Annotated[int, typer.Option(help="UDP port for the headset (0: any free port).")] = 9000,
     bind: Annotated[str, typer.Option(help="Address to listen on (0.0.0.0 for Wi-Fi; loopback suits adb reverse).")] = "127.0.0.1",
+    allow: Annotated[list[str] | None, typer.Option(help="Take Quest packets only from this address (repeatable); others are dropped and counted.")] = None,
     adb_reverse: Annotated[bool, typer.Option("--adb-reverse", help="Run `adb reverse tcp:PORT tcp:PORT` for a USB-connected headset.")] = False,
     pinky_shifted: Annotated[bool | None, typer.Option("--pinky-shifted/--no-pinky-shifted", help="Override the little-finger layout (default: from the app dialect).")] = None,
     image_codec: Annotated[str, typer.Option(help="Lossless frame storage: raw (RawImage + zstd, least CPU) or png.")] = "raw",
@@ -268,15 +287,23 @@ def capture(
 
     cfg = capture_config(out=out, task=task, cameras=camera, sim_cameras=sim_cameras, robot=robot, duration_s=duration,
                          tcp_port=tcp_port, udp_port=udp_port, bind=bind, adb=adb_reverse, pinky_shifted=pinky_shifted,
-                         image_codec=image_codec, embodiment=load_embodiment(embodiment or DEFAULT))
+                         image_codec=image_codec, embodiment=load_embodiment(embodiment or DEFAULT), allow=allow)
+    from levr_log.capture.quest.server import exposure_warning
+
+    _warn_exposed(exposure_warning(cfg.quest))
     with graceful_signals(), LiveStatus() as live:
         summary = run_capture(cfg, on_ready=print_ready, on_status=live.update)
     print_summary(summary)
 
 
+def _warn_exposed(warning: str | None) -> None:
+    if warning:
+        print(f"levr: {warning}", file=sys.stderr)
+
+
 @app.command("sim-quest")
 def sim_quest(
-    motion: Annotated[str, typer.Option(help="Synthetic motion: orange_cube or pinch_cycle.")] = "orange_cube",
+    motion: Annotated[str, typer.Option(help="Synthetic motion: orange_cube (the gesture), pick_cube (grasps and drops the cube in the bin) or pinch_cycle.")] = "orange_cube",
     duration: Annotated[float, typer.Option(help="Seconds of synthetic motion to stream.")] = 12.0,
     replay: Annotated[Path | None, typer.Option(help="Stream the raw lines of this recorded session instead.")] = None,
     fast: Annotated[bool, typer.Option("--fast", help="With --replay: as fast as possible, not in original timing.")] = False,
@@ -308,6 +335,44 @@ def sim_quest(
         packets = ", ".join(f"{k} {v}" for k, v in sorted(r.packets.items()))
         console.print(f"sent {r.lines} lines ({packets}) over {r.connections} connections"
                       f"{f' + {r.probes} probes' if r.probes else ''} in {r.duration_s:.1f} s; {r.stopped_because}")
+
+
+@app.command()
+def collect(
+    out: Annotated[Path, typer.Option(help="Directory for the sessions (episode_SEED.mcap each).")] = ...,
+    episodes: Annotated[int, typer.Option(min=1, help="How many demonstrations, one per seed.")] = 10,
+    seed: Annotated[int, typer.Option(help="The first seed (then seed+1, …): it sets the cube's start and the operator's variation.")] = 0,
+    embodiment: Annotated[str | None, typer.Option(help="Built-in name or YAML file (default franka_xhand).")] = None,
+    params: Annotated[str | None, typer.Option(help="Retargeting parameters: file or shipped name (default: the embodiment's).")] = None,
+    time_limit: Annotated[float | None, typer.Option(help="Seconds of sim time before an attempt counts as failed (default: the motion's length + 3).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode.")] = False,
+) -> None:
+    """Collect demonstrations in simulation, in lockstep on simulation time: the stand-in operator's
+    orange-cube motion (adapted to where the cube lies, varied per seed) through the Quest receiver,
+    live retargeting and the 1 kHz sim robot, each recorded as a teleop session with its SUCCESS or
+    FAILURE event. The same seed gives the same outcome on any machine, idle or busy.
+
+    Example: levr collect --out demos --episodes 20
+    Example: levr render demos/*.mcap && levr export demos/*.mcap --repo-id me/cube --root datasets/cube
+    """
+    from levr_log.embodiment import DEFAULT
+    from levr_log.sim.collect import CollectConfig, collect, outcome_line
+    from levr_log.ui import console
+
+    cfg = CollectConfig(embodiment=embodiment or DEFAULT, params=params, time_limit_s=time_limit)
+    seeds = list(range(seed, seed + episodes))
+
+    def say(r) -> None:
+        if as_json:
+            print(json.dumps({"seed": r.seed, "path": str(r.path), "outcome": r.outcome.kind, "reason": r.outcome.reason,
+                              "outcome_s": r.outcome.t_ns / 1e9, "sim_s": r.sim_s, "wall_s": round(r.wall_s, 2)}))
+        else:
+            console.print(outcome_line(r), soft_wrap=True)
+
+    results = collect(cfg, seeds, out, on_episode=say)
+    ok = sum(r.success for r in results)
+    if not as_json:
+        console.print(f"{ok}/{len(results)} succeeded ({100 * ok / len(results):.0f} %) → {out}", soft_wrap=True)
 
 
 @app.command()
@@ -345,12 +410,15 @@ def calibrate(
 
 @app.command()
 def retarget(
-    sessions: Annotated[list[Path], typer.Argument(help="Session MCAP files to (re-)retarget.")],
+    sessions: Annotated[list[Path] | None, typer.Argument(help="Session MCAP files to (re-)retarget.")] = None,
     params: Annotated[str | None, typer.Option("--params", "-p", help="Parameter YAML, or a shipped set (xhand_franka, xhand_franka_v2, xhand_franka_smooth, default, so101). Default: the embodiment's own set.")] = None,
     compare: Annotated[tuple[str, str] | None, typer.Option(help="Two parameter sets (files or shipped names): run both, print their metrics side by side.")] = None,
     out: Annotated[Path | None, typer.Option(help="Directory for the derived files (default: next to each session).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sessions retargeted in parallel (processes).")] = 1,
     embodiment: Annotated[str | None, typer.Option("--embodiment", "-e", help="Retarget onto this robot: a built-in (see `levr embodiments`) or a YAML file. Default: the session's own.")] = None,
+    ray: Annotated[str | None, typer.Option(help=_RAY_HELP)] = None,
+    catalog: Annotated[Path | None, typer.Option(help=_CATALOG_HELP)] = None,
+    where: Annotated[str | None, typer.Option(help=_WHERE_HELP)] = None,
 ) -> None:
     """Re-run arm IK and hand retargeting on recorded sessions, writing <session>.retarget.mcap each
     (outputs + parameters + their hash + the source's sha256; same inputs → same bytes), then a
@@ -360,6 +428,7 @@ def retarget(
     Example: levr retarget sessions/*.mcap --params my_xhand.yaml --out derived/ --workers 2
     Example: levr retarget session.mcap --compare xhand_franka xhand_franka_smooth
     Example: levr retarget session.mcap --embodiment ur5_allegro
+    Example: levr retarget --catalog catalog.parquet --where "verdict = 'keep'" --ray auto
     """
     from levr_log.embodiment import load_embodiment
     from levr_log.retarget import load_params, retarget_many
@@ -371,10 +440,10 @@ def retarget(
         raise UserError("use either --params or --compare, not both")
     sets = [load_params(p) for p in compare] if compare else ([load_params(params)] if params else None)
     robot = load_embodiment(embodiment) if embodiment else None
-    jobs, total = plan(sessions, sets, out, robot)
-    with progress() as bar:
+    jobs, total = plan(_chosen(sessions, catalog, where), sets, out, robot)
+    with progress() as bar, _engine(ray, workers) as eng:
         task = bar.add_task("retargeting", total=total)
-        results = retarget_many(jobs, workers, progress=lambda n: bar.advance(task, n))
+        results = retarget_many(jobs, progress=lambda n: bar.advance(task, n), engine=eng)
     if compare:
         console.print(compare_table([r for r in results if r.params_hash == sets[0].hash],
                                     [r for r in results if r.params_hash == sets[1].hash]))
@@ -385,10 +454,13 @@ def retarget(
 
 @app.command()
 def render(
-    sessions: Annotated[list[Path], typer.Argument(help="Sim session MCAP files (recorded with --sim-cameras).")],
+    sessions: Annotated[list[Path] | None, typer.Argument(help="Sim session MCAP files (recorded with --sim-cameras).")] = None,
     camera: Annotated[list[str] | None, typer.Option("--camera", help="NAME=VIEW[@WxH][:FPS], repeatable: a scene camera (overhead, third_person, wrist) or look:EYE>TARGET[/FOVY] in metres/degrees. Default: the views the session was recorded with.")] = None,
     out: Annotated[Path | None, typer.Option(help="Directory for the derived files (default: next to each session).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sessions rendered in parallel (processes).")] = 1,
+    ray: Annotated[str | None, typer.Option(help=_RAY_HELP)] = None,
+    catalog: Annotated[Path | None, typer.Option(help=_CATALOG_HELP)] = None,
+    where: Annotated[str | None, typer.Option(help=_WHERE_HELP)] = None,
 ) -> None:
     """Draw a sim session's camera frames from its logged sim state, one per 1/fps of simulated time,
     into <session>.cameras.mcap (lossless frames + calibration, the source's sha256; same inputs → same
@@ -402,10 +474,10 @@ def render(
     from levr_log.ui import console, progress
 
     views = parse_views(camera) if camera else None
-    jobs, total = plan(sessions, views, out)
-    with progress() as bar:
+    jobs, total = plan(_chosen(sessions, catalog, where), views, out)
+    with progress() as bar, _engine(ray, workers) as eng:
         task = bar.add_task("rendering", total=total)
-        results = render_many(jobs, workers, progress=lambda n: bar.advance(task, n))
+        results = render_many(jobs, progress=lambda n: bar.advance(task, n), engine=eng)
     for r in results:
         frames = ", ".join(f"{n} {k}" for k, n in r.frames.items())
         console.print(f"{r.source.name}: {r.sim_span_s:.1f} s of sim time → {r.output} ({frames}; "
@@ -434,6 +506,9 @@ def export(
     skip_invalid: Annotated[bool, typer.Option("--skip-invalid", help="Leave refused episodes out (listed) instead of stopping.")] = False,
     push_to_hub: Annotated[bool, typer.Option("--push-to-hub", help="Publish with LeRobot's push (no sessions: push ROOT as it is).")] = False,
     private: Annotated[bool, typer.Option("--private", help="Create the Hub repo private.")] = False,
+    ray: Annotated[str | None, typer.Option(help=_RAY_HELP + " The shards and their merge run there too.")] = None,
+    catalog: Annotated[Path | None, typer.Option(help=_CATALOG_HELP)] = None,
+    where: Annotated[str | None, typer.Option(help=_WHERE_HELP)] = None,
 ) -> None:
     """Export sessions to a LeRobot v3.0 dataset (Parquet + MP4): features aligned on a fixed grid
     with per-feature rules and tolerances, episodes that would need padding refused with the reason,
@@ -443,6 +518,7 @@ def export(
     Example: levr export s.mcap --retargeted s.retarget.mcap --preset lefranx --repo-id me/x --root out/x
     Example: levr export sim.mcap --cameras sim.cameras.mcap --repo-id me/sim --root datasets/sim
     Example: levr export --repo-id me/pick_cube --root datasets/pick_cube --push-to-hub
+    Example: levr export --catalog catalog.parquet --where "verdict = 'keep' AND task LIKE '%cube%'" --repo-id me/cube --root datasets/cube
     """
     from levr_log.export import Encoding, ExportRequest
     from levr_log.export import export as run_export
@@ -450,18 +526,68 @@ def export(
     from levr_log.export.report import RichReporter, print_summary
     from levr_log.ui import console
 
+    if catalog is not None or where is not None:
+        sessions = _chosen(sessions, catalog, where)
     if sessions:
         result = run_export(ExportRequest(
             sessions=sessions, repo_id=repo_id, root=root, preset=preset, fps=fps, task=task, workers=workers,
             actions=actions, params=params, retargeted=retargeted or (), cameras=cameras or (),
             encoding=Encoding(vcodec=vcodec, crf=crf),
-            overwrite=overwrite, resume=resume, skip_invalid=skip_invalid,
+            overwrite=overwrite, resume=resume, skip_invalid=skip_invalid, ray=ray,
         ), RichReporter())
         print_summary(result)
     elif not push_to_hub:
         raise UserError("no session files were given (only --push-to-hub works without them)")
     if push_to_hub:
         console.print(f"pushed to {push(root, repo_id, private=private)}")
+
+@app.command("catalog")
+def catalog_cmd(
+    dirs: Annotated[list[Path], typer.Argument(help="Directories (searched recursively for *.mcap) or files.")],
+    out: Annotated[Path, typer.Option(help="The Parquet file to write.")] = Path("catalog.parquet"),
+    workers: Annotated[int, typer.Option(min=1, help="Files read in parallel (processes).")] = 1,
+    ray: Annotated[str | None, typer.Option(help=_RAY_HELP)] = None,
+) -> None:
+    """Catalog a corpus: one Parquet row per session and derived file (path, sha256, size, duration,
+    embodiment, task, host/operator, dialect, counts, the report's keep/check/discard verdict and its
+    reasons, which derived files exist with which parameter hash), for --catalog/--where selections.
+
+    Example: levr catalog sessions/ derived/ --out catalog.parquet
+
+    Example: levr export --catalog catalog.parquet --where "verdict = 'keep'" --repo-id me/x --root datasets/x
+    """
+    from collections import Counter
+
+    from levr_log.catalog import build_catalog
+    from levr_log.ui import console, progress
+
+    with progress() as bar, _engine(ray, workers) as eng:
+        task = bar.add_task("cataloguing", total=None)
+        rows = build_catalog(dirs, out, eng, progress=lambda n: bar.advance(task, n))
+    verdicts = Counter(r["verdict"] for r in rows if r["kind"] == "session")
+    said = ", ".join(f"{n} {v}" for v, n in sorted(verdicts.items()))
+    console.print(f"{sum(verdicts.values())} sessions ({said}) and {len(rows) - sum(verdicts.values())} derived "
+                  f"files → {out}", soft_wrap=True)
+
+
+def _engine(ray: str | None, workers: int):
+    from levr_log.batch import engine
+
+    return engine(ray=ray, workers=workers)
+
+
+def _chosen(sessions: list[Path] | None, catalog: Path | None, where: str | None) -> list[Path]:
+    """The sessions given, or those of the catalog matching --where (not both)."""
+    if catalog is None:
+        if where is not None:
+            raise UserError("--where selects from a catalog; give --catalog FILE too")
+        return sessions or []
+    if sessions:
+        raise UserError("give session files or --catalog, not both")
+    from levr_log.catalog import select_sessions
+
+    return select_sessions(catalog, where)
+
 
 embodiments_app = typer.Typer(
     help="The robots levr can retarget, simulate and export for, and a check for your own embodiment file.\n\n"
