@@ -209,6 +209,7 @@ def main() -> None:
         t = time.perf_counter()
         with RayCluster(workers=1, cpus=1) as cluster:
             start_s = time.perf_counter() - t
+            os.environ.update(cluster.client_env)  # its token, for the CLIs and this driver
             ray = _commands(sessions, work / "ray", ["--ray", cluster.address])
             _task_overhead(cluster.address)
         emit(metric="cluster_start", nodes=2, cpus=2, start_s=round(start_s, 1))

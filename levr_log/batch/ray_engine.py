@@ -1,7 +1,8 @@
 """A Ray cluster: one Ray task per item, on any node; outputs go to a path every node sees.
 
 - Address: `auto` (the cluster `ray start` made on this machine), `local` (an in-process cluster
-  of this machine's cores) or HOST:PORT of a head node. Ray is imported only here.
+  of this machine's cores) or HOST:PORT of a head node. Ray is imported only here. Ray authenticates
+  by token (~/.ray/auth_token or RAY_AUTH_TOKEN_PATH); a missing one is said in one sentence.
 - A task whose worker or node dies is run again (`MAX_RETRIES`); tasks publish by rename, so the
   retry leaves the bytes a single run leaves. A task that keeps dying is refused, with that reason.
 - Progress: tasks send their counts to a small actor on the driver's node (no CPU reserved),
@@ -55,6 +56,10 @@ class RayEngine(Engine):
                     ray.init(include_dashboard=False, **kw)
                 else:
                     ray.init(address=address, **kw)
+            except ray.exceptions.AuthenticationError:
+                raise UserError(f"the Ray cluster at {address!r} wants a token this machine does not have: copy the "
+                                "output of `ray get-auth-token` on its head to ~/.ray/auth_token here, or point "
+                                "RAY_AUTH_TOKEN_PATH at a file holding it") from None
             except (ConnectionError, ValueError, RuntimeError) as e:
                 raise UserError(f"cannot reach a Ray cluster at {address!r} ({_first_line(e)}); start one with "
                                 "`ray start --head`, or use --ray local") from None

@@ -47,12 +47,20 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def driver(cluster):
-    """This test process as the cluster's driver (the engines use its connection and leave it open)."""
+    """This test process as the cluster's driver (the engines use its connection and leave it open);
+    it and the CLIs it starts hold the cluster's token."""
+    saved = {k: os.environ.get(k) for k in cluster.client_env}
+    os.environ.update(cluster.client_env)
     ray.init(address=cluster.address, logging_level="ERROR", log_to_driver=False)
     try:
         yield cluster
     finally:
         ray.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 @pytest.fixture(scope="module")
@@ -158,3 +166,13 @@ def test_a_worker_node_killed_mid_job_the_render_completes_with_the_same_bytes(d
             proc.kill()
     assert proc.returncode == 0, err[-3000:]
     assert len(_same_tree(local / "cameras", out)) == SESSIONS  # no .partial left, every output whole
+
+
+def test_a_cluster_whose_token_this_machine_lacks_is_one_sentence(driver, corpus, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in driver.client_env}
+    r = subprocess.run([sys.executable, "-m", "levr_log.cli", "retarget", str(corpus[0]), "--out", str(tmp_path),
+                        "--ray", driver.address], env={**env, "HOME": str(tmp_path)}, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()] and "ray get-auth-token" in r.stderr
+    assert not list(tmp_path.glob("*.mcap"))

@@ -8,6 +8,8 @@ import os
 import struct
 import subprocess
 import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -25,19 +27,25 @@ LEVR = [sys.executable, "-m", "levr_log.cli"]
 
 
 def run_bounded(*args: str, cwd: Path) -> tuple[int, str, str, float]:
-    """`levr ARGS`; (exit code, stdout, stderr, peak RSS in MB) of that one process."""
+    """`levr ARGS`; (exit code, stdout, stderr, peak RSS in MB) of that one process.
+
+    The child is reaped with wait4 for its own rusage: RUSAGE_CHILDREN would be the peak of every
+    child this pytest process ever had (a lerobot-train run earlier in the suite is 2.5 GB)."""
     p = subprocess.Popen([*LEVR, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
                          stdin=subprocess.DEVNULL)
-    out, err = p.communicate(timeout=300)
-    _, status, usage = os.wait4(p.pid, 0) if p.returncode is None else (0, 0, None)
-    rss = usage.ru_maxrss / 1024 if usage else _peak_children_mb()
-    return p.returncode, out, err, rss
-
-
-def _peak_children_mb() -> float:
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # peak of any child so far
+    watchdog = threading.Timer(300, p.kill)
+    watchdog.start()
+    try:
+        with ThreadPoolExecutor(2) as pool:
+            out_f, err_f = pool.submit(p.stdout.read), pool.submit(p.stderr.read)
+            out, err = out_f.result(), err_f.result()
+        p.stdout.close()
+        p.stderr.close()
+        _, status, usage = os.wait4(p.pid, 0)
+    finally:
+        watchdog.cancel()
+    p.returncode = os.waitstatus_to_exitcode(status)
+    return p.returncode, out, err, usage.ru_maxrss / 1024
 
 
 def one_sentence(err: str) -> bool:
