@@ -20,3 +20,16 @@ def sim_server():
     s = build_server("sim", port=0).start()
     yield s
     s.close()
+
+
+@pytest.fixture(autouse=True)
+def _scheduling_left_as_found():
+    """A test must not leave this process's main thread in another scheduling class: franky's Robot
+    once made it SCHED_FIFO 99, every thread started afterwards inherited that, and on this kind of
+    machine runnable FIFO threads were then starved outright — the suite hung in a later test."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    yield
+    after = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    if after != before:
+        os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
+        pytest.fail(f"the test left the main thread's scheduling at policy {after[0]}, priority {after[1]}")

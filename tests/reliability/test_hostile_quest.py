@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -52,14 +53,13 @@ def capture(tmp_path):
 
 def test_floods_slow_clients_crowds_and_churn_leave_a_good_headset_recorded(capture, tmp_path):
     addr = capture.quest.tcp_address
-    stop = threading.Event()
     # A byte-a-second client (sped up: a byte every 50 ms), holding its connection open throughout.
     slow = socket.create_connection(addr)
+    dribbled = b"Right wrist:, 0.1, 0.2"
 
     def dribble() -> None:
-        for b in b"Right wrist:, 0.1, 0.2":
-            if stop.wait(0.05):
-                return
+        for b in dribbled:
+            time.sleep(0.05)
             slow.sendall(bytes([b]))
 
     t_slow = threading.Thread(target=dribble)
@@ -84,8 +84,7 @@ def test_floods_slow_clients_crowds_and_churn_leave_a_good_headset_recorded(capt
     for s in crowd:
         s.close()
     assert wait_until(lambda: capture.quest.counters().get("vr/packets/right", 0) >= 32 + 50)
-    stop.set()
-    t_slow.join()
+    t_slow.join()  # all of its bytes sent (an idle machine gets here before half of them were)
     slow.close()
     assert wait_until(lambda: capture.quest.counters().get("vr/connections", 0) >= 1 + 2 + 32 + 100 + 1)
     summary = capture.stop_once("test over")
@@ -98,5 +97,5 @@ def test_floods_slow_clients_crowds_and_churn_leave_a_good_headset_recorded(capt
         raws = [m.msg for m in r.messages([topics.VR_RAW])]
         events = [m.msg.text for m in r.messages([topics.SESSION_EVENTS])]
     assert sum(1 for x in raws if x.reject_reason == "too_long" and len(x.data) <= 16 * 1024) == 2
-    assert any(x.reject_reason == "incomplete" and x.data.startswith(b"Right wrist") for x in raws)  # the slow one
+    assert any(x.reject_reason == "incomplete" and x.data == dribbled for x in raws)  # the slow one, whole
     assert sum("a line longer than" in e for e in events) == 2

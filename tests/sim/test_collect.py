@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import mujoco
@@ -62,15 +63,23 @@ def test_the_seeded_demonstration_puts_the_cube_in_the_bin(episode: Path):
 
 
 def test_same_seed_same_bytes_even_beside_cpu_hogs(episode: Path, tmp_path: Path):
-    # Niced, so they take CPU from the threads' hand-offs without starving the run itself (at equal
-    # priority on 2 cores each of ~1700 frame hand-offs waits out a time slice: minutes per episode).
+    # Niced, so they take CPU from the threads' hand-offs without starving the run itself (the episode
+    # took 8 s beside them here). They stop after 20 s, so a slow machine's run is loaded where it
+    # matters (the start, the reach, the grasp) without its ~1700 hand-offs each waiting out a slice.
     hogs = [subprocess.Popen([sys.executable, "-c", "import os; os.nice(10)\nwhile True: pass"]) for _ in range(2)]
-    try:
-        again = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, tmp_path / "seed0.mcap")
-    finally:
+
+    def stop_hogs() -> None:
         for h in hogs:
             h.kill()
             h.wait()
+
+    timer = threading.Timer(20.0, stop_hogs)
+    timer.start()
+    try:
+        again = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, tmp_path / "seed0.mcap")
+    finally:
+        timer.cancel()
+        stop_hogs()
     assert again.path.read_bytes() == episode.read_bytes()
 
 

@@ -12,7 +12,10 @@ series — so against a FER, keep the lab's reference C++ server and point levr'
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +35,20 @@ MIN_JERK_FACTOR = 0.05
 def no_hand() -> JointLimits:
     e = np.zeros(0)
     return JointLimits((), e, e, e, e, e)
+
+
+@contextlib.contextmanager
+def _scheduling_kept() -> Iterator[None]:
+    """franky's Robot() makes the calling thread SCHED_FIFO 99, even with RealtimeConfig.Ignore (seen
+    with franky-control 2.0). That thread is levr's (the server's), and every thread it starts later would
+    inherit the class: connection handlers at real-time priority. libfranka's control loop raises its own
+    thread when real time is enforced, so the caller's class is put back."""
+    policy, priority = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    try:
+        yield
+    finally:
+        if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, priority):
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
 
 
 def import_franky():
@@ -79,7 +96,8 @@ class FrankaBackend(Backend):
         f = self._franky
         rt = f.RealtimeConfig.Enforce if self.config.realtime_kernel else f.RealtimeConfig.Ignore
         try:
-            self._robot = f.Robot(self.config.robot_ip, realtime_config=rt)
+            with _scheduling_kept():
+                self._robot = f.Robot(self.config.robot_ip, realtime_config=rt)
             self._robot.recover_from_errors()
         except Exception as e:  # noqa: BLE001 — libfranka raises many types; the user needs one sentence
             raise UserError(f"cannot connect to the Franka at {self.config.robot_ip} ({e}); libfranka needs "
