@@ -12,6 +12,7 @@ with nobody talking to it.
     python benchmarks/b10_fuzz.py              # 100 000 Quest lines per dialect, 100 000 robot lines
     python benchmarks/b10_fuzz.py --quick      # 5 000 of each (CI smoke)
     python benchmarks/b10_fuzz.py --lines N --seed S
+    python benchmarks/b10_fuzz.py --targets robot   # the robot server only (its loop rate on a quiet machine)
 """
 
 from __future__ import annotations
@@ -137,11 +138,18 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="5 000 lines per target (CI smoke)")
     ap.add_argument("--lines", type=int, default=None, help="lines per target (default 100 000)")
     ap.add_argument("--seed", type=int, default=16)
+    ap.add_argument("--targets", default="quest,robot", help="comma-separated subset of quest,robot")
     a = ap.parse_args()
     n = a.lines or (5000 if a.quick else 100_000)
+    targets = set(a.targets.split(","))
+    if not targets <= {"quest", "robot"}:
+        ap.error(f"--targets: choose from quest, robot (not {', '.join(sorted(targets - {'quest', 'robot'}))})")
+    ok = True
     with tempfile.TemporaryDirectory(prefix="levr-b10-") as d:
-        ok = quest(n, a.seed, Path(d))
-        ok &= robot(n, a.seed, Path(d), baseline_s=5.0 if a.quick else 20.0)
+        if "quest" in targets:
+            ok &= quest(n, a.seed, Path(d))
+        if "robot" in targets:
+            ok &= robot(n, a.seed, Path(d), baseline_s=5.0 if a.quick else 20.0)
     emit(summary=True, survived=ok)
     return 0 if ok else 1
 

@@ -4,12 +4,9 @@ recoverable file, a clean result), in bounded memory, with nothing written outsi
 
 from __future__ import annotations
 
-import os
 import struct
 import subprocess
 import sys
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,30 +19,33 @@ from levr_log.robot.limits import load_limits
 from tests.embodiment.test_user_embodiment import ARM, HAND, YAML
 from tests.fixtures.sessions import build_session
 
-MAX_RSS_MB = 1500  # the CLI with its imports is ~400 MB; a claimed gigabyte allocated would exceed this
-LEVR = [sys.executable, "-m", "levr_log.cli"]
+MAX_RSS_MB = 500  # `levr info` and `levr recover` peak at ~60 MB; a claimed gigabyte allocated would exceed this
+# `levr ARGS` that, as it exits, writes its own peak RSS (VmHWM: this process image's, from exec on) to
+# argv[1]. The rusage of a child is no measure: Linux carries the forking parent's high-water mark across
+# fork and exec into the child's ru_maxrss, and pytest here is 1.8 GB by the time this runs.
+_PEAK_THEN_LEVR = """
+import atexit, re, sys
+out = sys.argv.pop(1)
+def _peak():
+    with open("/proc/self/status") as f:
+        kb = re.search(r"VmHWM:\\s+(\\d+)", f.read()).group(1)
+    with open(out, "w") as f:
+        f.write(kb)
+atexit.register(_peak)
+sys.argv[0] = "levr"
+from levr_log.cli import main
+main()
+"""
 
 
 def run_bounded(*args: str, cwd: Path) -> tuple[int, str, str, float]:
-    """`levr ARGS`; (exit code, stdout, stderr, peak RSS in MB) of that one process.
-
-    The child is reaped with wait4 for its own rusage: RUSAGE_CHILDREN would be the peak of every
-    child this pytest process ever had (a lerobot-train run earlier in the suite is 2.5 GB)."""
-    p = subprocess.Popen([*LEVR, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
-                         stdin=subprocess.DEVNULL)
-    watchdog = threading.Timer(300, p.kill)
-    watchdog.start()
-    try:
-        with ThreadPoolExecutor(2) as pool:
-            out_f, err_f = pool.submit(p.stdout.read), pool.submit(p.stderr.read)
-            out, err = out_f.result(), err_f.result()
-        p.stdout.close()
-        p.stderr.close()
-        _, status, usage = os.wait4(p.pid, 0)
-    finally:
-        watchdog.cancel()
-    p.returncode = os.waitstatus_to_exitcode(status)
-    return p.returncode, out, err, usage.ru_maxrss / 1024
+    """`levr ARGS`; (exit code, stdout, stderr, peak RSS in MB) of that one process."""
+    peak = cwd / ".peak_kb"
+    r = subprocess.run([sys.executable, "-c", _PEAK_THEN_LEVR, str(peak), *args], capture_output=True, text=True,
+                       cwd=cwd, stdin=subprocess.DEVNULL, timeout=300)
+    kb = float(peak.read_text())
+    peak.unlink()
+    return r.returncode, r.stdout, r.stderr, kb / 1024
 
 
 def one_sentence(err: str) -> bool:
