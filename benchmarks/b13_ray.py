@@ -110,6 +110,15 @@ def _noop(x: int, progress) -> int:
     return x
 
 
+def _shard_copies(dataset: Path, n: int, d: Path) -> list[Path]:
+    """`n` copies of a one-episode dataset under a fresh `d`: the shards a merge is timed on."""
+    shutil.rmtree(d, ignore_errors=True)
+    shards = [d / f"{i:04d}" for i in range(n)]
+    for shard in shards:
+        shutil.copytree(dataset, shard)
+    return shards
+
+
 def _merge_times(dataset: Path, counts: list[int], work: Path) -> dict[int, float]:
     from levr_log.export.run import _merge
     from levr_log.export.validate import validate_dataset
@@ -117,11 +126,7 @@ def _merge_times(dataset: Path, counts: list[int], work: Path) -> dict[int, floa
     out = {}
     for n in counts:
         d = work / f"merge{n}"
-        shutil.rmtree(d, ignore_errors=True)
-        shards = []
-        for i in range(n):
-            shards.append(d / f"{i:04d}")
-            shutil.copytree(dataset, shards[-1])
+        shards = _shard_copies(dataset, n, d)
         t = time.perf_counter()
         _merge(shards, "bench/b13m", d / "merged")
         merge_s = time.perf_counter() - t
@@ -143,11 +148,7 @@ def _tree_merge(dataset: Path, n: int, group: int, work: Path) -> None:
     from levr_log.export.run import _merge
 
     d = work / f"tree{n}"
-    shutil.rmtree(d, ignore_errors=True)
-    shards = []
-    for i in range(n):
-        shards.append(d / f"{i:04d}")
-        shutil.copytree(dataset, shards[-1])
+    shards = _shard_copies(dataset, n, d)
     groups, times = [], []
     for g in range(0, n, group):
         groups.append(d / f"g{g // group:03d}")

@@ -3,6 +3,6 @@
 `engine(ray=None, workers=1)` picks the executor; see engine.py for what every executor promises.
 """
 
-from levr_log.batch.engine import BatchRefused, Engine, Task, engine
+from levr_log.batch.engine import BatchRefused, Engine, Task, engine, map_on
 
-__all__ = ["BatchRefused", "Engine", "Task", "engine"]
+__all__ = ["BatchRefused", "Engine", "Task", "engine", "map_on"]

@@ -91,6 +91,14 @@ def engine(ray: str | None = None, workers: int = 1) -> Engine:
     return _ENGINES["local"](workers)
 
 
+def map_on(eng: Engine | None, tasks: Sequence[Task], progress: ProgressFn | None = None, workers: int = 1) -> list[Any]:
+    """`eng.map(tasks, progress)`; with no engine, on one of this machine's `workers` made for the call."""
+    if eng is not None:
+        return eng.map(tasks, progress)
+    with engine(workers=workers) as local:
+        return local.map(tasks, progress)
+
+
 class Tracker:
     """Turns per-task progress (which a retried task restarts from 0) into one monotonic bar."""
 

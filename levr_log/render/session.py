@@ -283,14 +283,10 @@ def render_many(jobs: Sequence[Job], workers: int = 1, progress: Callable[[int],
                 engine: Engine | None = None) -> list[RenderResult]:
     """Run jobs on `engine` (default: this machine, `workers` spawned processes; one: in order, per-frame
     progress)."""
-    from levr_log.batch import Task
-    from levr_log.batch import engine as local
+    from levr_log.batch import Task, map_on
 
     tasks = [Task(_job_task, j, str(j.source), j.frames) for j in jobs]
-    if engine is not None:
-        return engine.map(tasks, progress)
-    with local(workers=workers) as eng:
-        return eng.map(tasks, progress)
+    return map_on(engine, tasks, progress, workers)
 
 
 def render_to_file(session: Path, out: Path) -> Path:

@@ -193,18 +193,14 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
 def retarget_many(jobs: Sequence[Job], workers: int = 1, progress: Callable[[int], None] | None = None,
                   engine: Engine | None = None) -> list[RetargetResult]:
     """Run jobs on `engine` (default: this machine, `workers` processes; one: in order, per-frame progress)."""
-    from levr_log.batch import Task
-    from levr_log.batch import engine as local
+    from levr_log.batch import Task, map_on
 
     outs = [j.output.resolve() for j in jobs]
     if len(set(outs)) != len(outs):
         raise RetargetInputError("two jobs would write the same output file; give the sessions distinct names")
     tasks = [Task(_job_task, (j.source, j.params, j.output, (j.robot.to_yaml(), j.robot.name) if j.robot else None),
                   str(j.source), j.frames) for j in jobs]
-    if engine is not None:
-        return engine.map(tasks, progress)
-    with local(workers=workers) as eng:
-        return eng.map(tasks, progress)
+    return map_on(engine, tasks, progress, workers)
 
 
 def _job_task(job: tuple[Path, RetargetParams, Path, tuple[str, str] | None],
