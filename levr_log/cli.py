@@ -39,12 +39,18 @@ def info(
     from levr_log.log.info import file_info
     from levr_log.ui import print_file_info
 
+    damaged = []
     for f in files:
         i = file_info(f)
         if as_json:
             print(json.dumps(i.as_dict(), sort_keys=True))
         else:
             print_file_info(i)
+        if i.damage:
+            damaged.append(i.damage_sentence)
+    if damaged:  # what could be read is printed above; the exit says the file is not whole
+        raise UserError(damaged[0] if len(damaged) == 1 else f"{len(damaged)} of {len(files)} files are damaged; "
+                        f"the first: {damaged[0]}")
 
 
 @app.command()

@@ -67,6 +67,8 @@ def print_file_info(info: FileInfo) -> None:
         console.print(f"  metadata [cyan]{name}[/cyan]: {shown}")
     if info.attachments:
         console.print(f"  attachments: {', '.join(info.attachments)}")
+    for d in info.damage:
+        console.print(f"  [red]damaged[/red] {d}", soft_wrap=True)
 
 
 def print_embodiments(robots) -> None:

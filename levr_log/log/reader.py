@@ -3,6 +3,13 @@
 A session is often several files (the capture plus derived retargeting outputs); readers want
 one stream in log-time order. Every problem with a file is a `LogError` whose message names the
 file and says what is wrong in one sentence — no tracebacks for users.
+
+Nothing read from a file is trusted: every chunk's CRC is checked before its records are used, and
+a value that cannot be what it claims — a time at or beyond 2⁶³ ns, a message outside its chunk's
+declared span, a chunk index pointing past the end of the file, a count no file could hold — is
+damage, whatever the CRC says (a CRC of zero means "not computed", and a summary section has none
+that this reader checks). `LogFile.scan` walks a damaged file's chunks one by one and says which
+it skipped; the ordered readers stop at the first damage with one sentence.
 """
 
 from __future__ import annotations
@@ -14,15 +21,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from google.protobuf.message import DecodeError, Message
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Attachment
+from mcap.records import Attachment, Chunk, ChunkIndex
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import CRCValidationError, breakup_chunk
 from mcap.summary import Summary
 
 from levr_log.errors import UserError
 from levr_log.log import schemas, topics
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+CHUNK_OPCODE = 0x06
+# Every time and count levr handles is a signed 64-bit integer downstream (numpy, Arrow, Parquet).
+INT64_END = 2**63
 
 
 class LogError(UserError):
@@ -53,6 +66,19 @@ class LoggedMessage:
             except DecodeError as e:
                 raise LogError(f"{self.file}: a {self.topic} message at {self.log_time_ns} ns is corrupt ({e})") from None
         return self._decoded
+
+
+@dataclass(frozen=True)
+class Damage:
+    """One part of a file that could not be read: where it lies and why, in words."""
+
+    offset: int  # the record's first byte (-1: the section as a whole)
+    what: str  # "chunk", "metadata", "attachments"
+    why: str
+
+    def __str__(self) -> str:
+        at = f" at byte {self.offset}" if self.offset >= 0 else ""
+        return f"{self.what}{at}: {self.why}"
 
 
 @dataclass(frozen=True)
@@ -90,7 +116,7 @@ class LogFile:
         self.size = size
         self._fh = open(self.path, "rb")  # noqa: SIM115 — closed in close()
         try:
-            self._reader = SeekingReader(self._fh)
+            self._reader = SeekingReader(self._fh, validate_crcs=True, record_size_limit=size)
             summary = self._reader.get_summary()
             self.header = self._reader.get_header()
         except (McapError, ValueError, OSError, EOFError, KeyError, Exception) as e:  # noqa: B014
@@ -100,8 +126,16 @@ class LogFile:
             self._fh.close()
             raise LogError(f"{self.path}: the file has no summary section; `levr recover` can rebuild one")
         self.summary: Summary = summary
+        why = _summary_lies(summary, size)
+        if why:
+            self._fh.close()
+            raise LogError(f"{self.path}: the summary section is corrupt ({why}); `levr recover` rebuilds it from the chunks")
         if check_schemas:
-            self._check_schemas()
+            try:
+                self._check_schemas()
+            except LogError:
+                self._fh.close()
+                raise
 
     def _check_schemas(self) -> None:
         for ch in self.summary.channels.values():
@@ -186,6 +220,9 @@ class LogFile:
             for schema, channel, message in self._reader.iter_messages(
                 topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=log_time_order
             ):
+                if not (0 <= message.log_time < INT64_END and 0 <= message.publish_time < INT64_END):
+                    raise LogError(f"{self.path}: a {channel.topic} message has a time no clock gives "
+                                   f"({message.log_time} ns); the file is damaged — `levr recover` keeps the good chunks")
                 yield LoggedMessage(
                     topic=channel.topic,
                     schema_name=schema.name if schema else "",
@@ -199,6 +236,54 @@ class LogFile:
             raise
         except Exception as e:  # noqa: BLE001 — any library failure here means a damaged file
             raise LogError(f"{self.path}: a data chunk is corrupt ({_short(e)}); `levr recover` keeps the good ones") from None
+
+    def scan(self, damage: list[Damage], topics_: Iterable[str] | None = None) -> Iterator[LoggedMessage]:
+        """Every readable message in file order, chunk by chunk; each chunk that cannot be read is
+        skipped and appended to `damage` instead. For whole-file summaries of possibly damaged files."""
+        wanted = None if topics_ is None else set(topics_)
+        indexes = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        if not indexes:  # messages outside chunks (not levr's writer): one stream, no chunk to skip
+            yield from self.messages(wanted, log_time_order=False)
+            return
+        for ci in indexes:
+            try:
+                records = self._read_chunk(ci)
+            except Exception as e:  # noqa: BLE001 — any failure reading a chunk is that chunk's damage
+                why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
+                damage.append(Damage(ci.chunk_start_offset, "chunk", why))
+                continue
+            for r in records:
+                channel = self.summary.channels[r.channel_id]
+                if wanted is not None and channel.topic not in wanted:
+                    continue
+                schema = self.summary.schemas.get(channel.schema_id)
+                yield LoggedMessage(topic=channel.topic, schema_name=schema.name if schema else "",
+                                    log_time_ns=r.log_time, publish_time_ns=r.publish_time, sequence=r.sequence,
+                                    data=r.data, file=self.path)
+
+    def _read_chunk(self, ci: ChunkIndex) -> list[McapMessage]:
+        """The chunk's messages, checked: its record where the index says, its CRC, every message's
+        channel known and its times inside the span the chunk declares."""
+        self._fh.seek(ci.chunk_start_offset)
+        head = self._fh.read(9)
+        if len(head) != 9 or head[0] != CHUNK_OPCODE:
+            raise LogError("the index points at something that is not a chunk")
+        length = int.from_bytes(head[1:], "little")
+        if 9 + length != ci.chunk_length or ci.chunk_start_offset + ci.chunk_length > self.size:
+            raise LogError(f"its length ({length} bytes) disagrees with the index or the file")
+        chunk = Chunk.read(ReadDataStream(self._fh))
+        if chunk.uncompressed_size > max(64 * length, 2**26):
+            raise LogError(f"it claims {chunk.uncompressed_size} bytes uncompressed from {length}")
+        out = []
+        for r in breakup_chunk(chunk, validate_crc=True):
+            if not isinstance(r, McapMessage):
+                continue
+            if r.channel_id not in self.summary.channels:
+                raise LogError(f"a message names channel {r.channel_id}, which the file does not declare")
+            if not message_times_plausible(r, chunk):
+                raise LogError(f"a message's time ({r.log_time} ns) is outside the chunk's span")
+            out.append(r)
+        return out
 
     def close(self) -> None:
         self._fh.close()
@@ -254,6 +339,32 @@ class SessionReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def message_times_plausible(m: McapMessage, chunk: Chunk | None = None) -> bool:
+    """Whether the message's times can be times (and lie in its chunk's declared span, when given)."""
+    if not (0 <= m.log_time < INT64_END and 0 <= m.publish_time < INT64_END):
+        return False
+    return chunk is None or chunk.message_start_time <= m.log_time <= chunk.message_end_time
+
+
+def _summary_lies(summary: Summary, size: int) -> str:
+    """Why a summary section cannot be true ('' when it could): its times and counts must fit in a
+    signed 64-bit integer, its span must run forwards, and its chunk indexes must point inside the file."""
+    st = summary.statistics
+    values = [] if st is None else [st.message_start_time, st.message_end_time, st.message_count,
+                                    *st.channel_message_counts.values()]
+    for ci in summary.chunk_indexes:
+        values += [ci.message_start_time, ci.message_end_time]
+        if not (0 < ci.chunk_start_offset and ci.chunk_length > 9 and ci.chunk_start_offset + ci.chunk_length <= size):
+            return f"a chunk index points outside the file's {size} bytes"
+        if ci.message_start_time > ci.message_end_time:
+            return "a chunk index's span runs backwards"
+    if any(not 0 <= v < INT64_END for v in values):
+        return "a time or count no file could hold"
+    if st is not None and st.message_count and st.message_start_time > st.message_end_time:
+        return "its span runs backwards"
+    return ""
 
 
 def _short(e: BaseException) -> str:

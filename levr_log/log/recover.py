@@ -25,7 +25,7 @@ from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, 
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from levr_log.log.reader import MCAP_MAGIC, LogError
+from levr_log.log.reader import MCAP_MAGIC, LogError, message_times_plausible
 
 
 @dataclass
@@ -148,11 +148,16 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
                     except Exception:  # noqa: BLE001 — a damaged chunk is skipped, not fatal
+                        inner = None
+                    # A chunk whose CRC was never computed (0) is checked by what its messages say.
+                    if inner is None or not all(message_times_plausible(r, record) for r in inner
+                                                if isinstance(r, Message)):
                         report.chunks_damaged += 1
                     else:
                         take(inner, offset)
                         report.chunks_kept += 1
-                elif isinstance(record, (Schema, Channel, Message)):
+                elif isinstance(record, (Schema, Channel)) or (isinstance(record, Message)
+                                                               and message_times_plausible(record)):
                     take([record])
                 elif isinstance(record, Attachment):
                     writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type, record.data)

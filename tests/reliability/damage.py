@@ -109,21 +109,27 @@ def truncations(src: Path, work: Path, offsets: list[int]) -> Iterator[tuple[int
         yield off, check_damaged(cut, fixed, intact)
 
 
+def flip_in_chunk(src: Path, work: Path, span: ChunkSpan, changes: list[tuple[int, int]]) -> Outcome:
+    """The file with each (absolute offset, XOR mask) of `changes` applied inside `span`'s records."""
+    b = bytearray(src.read_bytes())
+    for off, mask in changes:
+        assert span.records_start <= off < span.records_end and 0 < mask < 256, (off, mask)
+        b[off] ^= mask
+    work.mkdir(parents=True, exist_ok=True)
+    bad = work / "flip.mcap"
+    bad.write_bytes(bytes(b))
+    total = sum(s.messages for s in chunk_map(src))
+    return check_damaged(bad, work / "flip.fixed.mcap", total - span.messages)
+
+
 def flips(src: Path, work: Path, n: int, rng: random.Random) -> Iterator[tuple[str, Outcome]]:
     """`n` files, each with 1–4 bytes flipped inside one chunk's compressed records."""
     spans = chunk_map(src)
-    data = src.read_bytes()
-    total = sum(s.messages for s in spans)
-    work.mkdir(parents=True, exist_ok=True)
-    bad, fixed = work / "flip.mcap", work / "flip.fixed.mcap"
     for _ in range(n):
         s = rng.choice(spans)
-        b = bytearray(data)
-        where = sorted(rng.randrange(s.records_start, s.records_end) for _ in range(rng.randint(1, 4)))
-        for w in where:
-            b[w] ^= rng.randrange(1, 256)
-        bad.write_bytes(bytes(b))
-        yield f"chunk at {s.start}, bytes {where}", check_damaged(bad, fixed, total - s.messages)
+        changes = sorted((rng.randrange(s.records_start, s.records_end), rng.randrange(1, 256))
+                         for _ in range(rng.randint(1, 4)))
+        yield f"chunk at {s.start}, (byte, xor) {changes}", flip_in_chunk(src, work, s, changes)
 
 
 def cli_sentence(*args: str) -> str:

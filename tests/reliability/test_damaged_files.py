@@ -4,15 +4,18 @@
 from __future__ import annotations
 
 import random
+import subprocess
+import sys
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from levr_log.log import SessionWriter, topics
+from levr_log.log.info import file_info
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.log.recover import recover
-from tests.reliability.damage import check_damaged, chunk_map, cli_sentence, flips, truncations
+from tests.reliability.damage import check_damaged, chunk_map, cli_sentence, flip_in_chunk, truncations
 
 T0 = 1_700_000_000_000_000_000
 
@@ -32,7 +35,7 @@ def session(tmp_path_factory):
     return path
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(fraction=st.floats(0.0, 1.0))
 def test_a_cut_anywhere_keeps_every_complete_chunk(session, tmp_path_factory, fraction):
     size = session.stat().st_size
@@ -42,13 +45,50 @@ def test_a_cut_anywhere_keeps_every_complete_chunk(session, tmp_path_factory, fr
     assert outcome.kept >= outcome.intact
 
 
+# The damage a random run once found (see the test below), as the chunk's index in the fixture and
+# each flipped byte's place in that chunk's records with its XOR mask.
+ONCE_CRASHED = dict(chunk=19, spots=[(112, 0x31), (186, 0xC8), (409, 0x03)])
+
+
 # A flip inside the chunk that declares the schemas and channels: the later chunks' messages on those
 # channels are kept too, from the declarations the finished file's summary section repeats.
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(seed=st.integers(0, 2**32 - 1))
-def test_flipped_bytes_lose_only_their_chunk(session, tmp_path_factory, seed):
-    [(where, outcome)] = list(flips(session, tmp_path_factory.mktemp("flip"), 1, random.Random(seed)))
-    assert outcome.ok, f"{where}: {outcome.why}"
+@settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(chunk=st.integers(0, 2**16),
+       spots=st.lists(st.tuples(st.integers(0, 2**20), st.integers(1, 255)), min_size=1, max_size=4))
+@example(**ONCE_CRASHED)
+def test_flipped_bytes_lose_only_their_chunk(session, tmp_path_factory, chunk, spots):
+    spans = chunk_map(session)
+    span = spans[chunk % len(spans)]
+    width = span.records_end - span.records_start
+    changes = {span.records_start + at % width: mask for at, mask in spots}
+    outcome = flip_in_chunk(session, tmp_path_factory.mktemp("flip"), span, sorted(changes.items()))
+    assert outcome.ok, f"chunk at {span.start}, (byte, xor) {sorted(changes.items())}: {outcome.why}"
+
+
+def test_the_flip_that_once_crashed_levr_info(session, tmp_path):
+    """Bytes 23677 ^ 0x31, 23751 ^ 0xc8 and 23974 ^ 0x03 of the fixture, all in the chunk at byte 23512:
+    read without its CRC checked, that chunk decoded into a message whose log time was beyond 2⁶³ ns and
+    `levr info` died of an OverflowError. Now the CRC fails, info summarises the other 46 chunks and
+    names the damaged one, and the exit is one sentence."""
+    span = chunk_map(session)[ONCE_CRASHED["chunk"]]
+    assert span.start == 23512, "the fixture's layout changed: find this damage's new place"
+    data = bytearray(session.read_bytes())
+    for at, mask in ONCE_CRASHED["spots"]:
+        data[span.records_start + at] ^= mask
+    assert [span.records_start + at for at, _ in ONCE_CRASHED["spots"]] == [23677, 23751, 23974]
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+
+    info = file_info(bad)
+    assert info.damage == ["chunk at byte 23512: its CRC does not match its contents"]
+    assert sum(t.count for t in info.topics) == 1600 - span.messages and info.messages_unread == span.messages
+
+    r = subprocess.run([sys.executable, "-m", "levr_log.cli", "info", str(bad)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    [line] = r.stderr.strip().splitlines()
+    assert line.startswith("levr: ") and "damaged" in line and "levr recover" in line
+    assert "/session/events" in r.stdout and "damaged chunk at byte 23512" in r.stdout
 
 
 def test_two_hundred_random_offsets(session, tmp_path):
