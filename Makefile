@@ -11,7 +11,7 @@ export HF_HUB_OFFLINE ?= 1
 export HF_HUB_DISABLE_TELEMETRY ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test test-busy bench soak lint proto models venv clean chromium
+.PHONY: demo test test-busy bench soak soak-props lint proto models venv clean chromium constraints
 
 venv: $(STAMP)
 
@@ -19,13 +19,14 @@ $(PY):
 	@echo "==> [1/3] creating $(VENV) with Python 3.12"
 	@$(PYTHON312) -c 'import sys; assert sys.version_info[:2] == (3, 12), f"need Python 3.12, found {sys.version.split()[0]} at {sys.executable}"'
 	$(PYTHON312) -m venv $(VENV)
-	@set -o pipefail; $(PY) -m pip install --quiet --upgrade pip 2>&1 | { grep -v "^WARNING: Location '.*' is ignored" || true; }
+	@set -o pipefail; $(PY) -m pip install --quiet -c constraints.txt pip 2>&1 | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 
 PLUGINS := plugins/lerobot_robot_levr plugins/lerobot_teleoperator_levr plugins/lerobot_env_levr plugins/lerobot_policy_levr_replay
-# The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name).
-$(STAMP): pyproject.toml $(addsuffix /pyproject.toml,$(PLUGINS)) | $(PY)
+# The LeRobot plugins are separate distributions (LeRobot discovers them by distribution name). Every
+# dependency comes at the version constraints.txt pins, so a fresh clone runs what this commit was tested with.
+$(STAMP): pyproject.toml constraints.txt $(addsuffix /pyproject.toml,$(PLUGINS)) | $(PY)
 	@echo "==> [2/3] installing levr, LeRobot (with a CUDA build of PyTorch: ~6.6 GB) and levr's LeRobot plugins into $(VENV); the first time this takes a few minutes"
-	@set -o pipefail; $(PY) -m pip install --quiet --progress-bar off -e '.[dev,cluster]' $(addprefix -e ,$(PLUGINS)) 2>&1 \
+	@set -o pipefail; $(PY) -m pip install --quiet --progress-bar off -c constraints.txt -e '.[dev,cluster]' $(addprefix -e ,$(PLUGINS)) 2>&1 \
 	  | { grep -v "^WARNING: Location '.*' is ignored" || true; }
 	@touch $@
 	@echo "==> [2/3] installed"
@@ -36,7 +37,7 @@ demo: $(STAMP)
 
 test: $(STAMP) chromium
 	@echo "==> [3/3] the test suite on two workers, a file per worker at a time (about 15 minutes on 2 cores; the slowest tests run real LeRobot CLIs and a Ray cluster)"
-	$(PY) -m pytest -q -n 2 --dist loadfile --durations=30
+	$(PY) -m pytest -q -n 2 --dist loadfile --durations=30 -p no:cacheprovider
 
 # Both commands beside two CPU hogs: what a slower, busier machine of this kind does to them.
 test-busy: $(STAMP) chromium
@@ -56,13 +57,26 @@ chromium:
 bench: $(STAMP)
 	@set -e; for b in benchmarks/b*.py; do echo "== $$b"; $(PY) $$b --quick; done
 
-# Hostile input at volume (≥ 100 000 lines per target) and the long runs: capture at the B1 workload and
-# serve-robot under a 70 Hz client, SOAK_MINUTES each (the full soak: make soak SOAK_MINUTES=30).
+# Hostile input at volume (≥ 100 000 lines per target), damaged files (≥ 10 000 per reader), the long
+# runs (capture at the B1 workload and serve-robot under a 70 Hz client, SOAK_MINUTES each; the full
+# soak: make soak SOAK_MINUTES=30), and the property tests' random search.
 SOAK_MINUTES ?= 5
-soak: $(STAMP)
+soak: $(STAMP) soak-props
 	$(PY) benchmarks/b10_fuzz.py
+	$(PY) benchmarks/b16_damage.py
 	$(PY) benchmarks/b11_soak.py --minutes $(SOAK_MINUTES)
 	$(PY) benchmarks/b9_crash.py
+
+# The property tests only, randomised, with LEVR_SOAK_FACTOR (20) times their examples each: `make test`
+# draws the same examples every run, so new ones are drawn here. A failure prints its example: add it
+# to the test as @example(...) in the next commit (tests/hypothesis_profiles.py).
+soak-props: $(STAMP)
+	LEVR_HYPOTHESIS=soak $(PY) -m pytest -q -n 2 --dist loadfile -p no:cacheprovider
+
+# Pin what the venv holds now (after a change to pyproject.toml: install, test, then this).
+constraints: $(STAMP)
+	@{ sed -n '1,3p' constraints.txt; $(PY) -m pip freeze --all --exclude-editable | sort -f; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

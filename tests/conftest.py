@@ -1,15 +1,13 @@
 import os
 
 import pytest
-from hypothesis import settings
 
 # MuJoCo picks its GL backend when first imported; headless machines need EGL.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-# Hypothesis fails an example that takes over 200 ms by default: a timing test in disguise, which
-# a busy machine fails. The examples' results are what the property tests assert, not their speed.
-settings.register_profile("levr", deadline=None)
-settings.load_profile("levr")
+# Hypothesis's profile (derandomised, no database, no deadline) and the guard that holds every property
+# test to it; loaded before any test module is imported, so each @settings(...) inherits the profile.
+pytest_plugins = ["tests.hypothesis_profiles", "pytester"]
 
 
 @pytest.fixture
