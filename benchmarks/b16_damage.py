@@ -51,20 +51,32 @@ CHEAP, HEAVY = ("info", "recover", "catalog"), ("retarget", "export")
 # -- inputs ----------------------------------------------------------------------------------------
 def make_inputs(work: Path) -> dict[str, Path]:
     """A `levr demo` session and its cameras file, and a capture of two hands from `levr sim-quest`."""
-    demo = work / "demo"
-    subprocess.run([*LEVR, "demo", "--out", str(demo), "--seconds", "3"], check=True, capture_output=True)
-    hands = work / "hands.mcap"
+    import socket
+
     from tests.fixtures.net import free_port
 
+    demo, hands = work / "demo", work / "hands.mcap"
+    made = {"session": demo / "session.mcap", "cameras": demo / "session.cameras.mcap", "hands": hands}
+    if all(p.exists() for p in made.values()):  # --work kept them from an earlier run
+        return made
+    subprocess.run([*LEVR, "demo", "--out", str(demo), "--seconds", "3"], check=True, capture_output=True)
     port = free_port()
     cap = subprocess.Popen([*LEVR, "capture", "--out", str(hands), "--tcp-port", str(port), "--udp-port", "0",
-                            "--duration", "4", "--task", "two hands"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    time.sleep(2.0)  # the capture listens before the stand-in connects (it retries anyway)
+                            "--duration", "6", "--task", "two hands"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while True:  # the stand-in connects once the capture listens
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            break
+        except OSError:
+            if time.monotonic() > deadline or cap.poll() is not None:
+                raise SystemExit("levr capture did not start listening") from None
+            time.sleep(0.1)
     subprocess.run([*LEVR, "sim-quest", "--motion", "pinch_cycle", "--duration", "3", "--port", str(port),
                     "--hands", "right,left"], check=True, capture_output=True, timeout=60)
     if cap.wait(timeout=60) != 0:
         raise SystemExit(f"levr capture failed: {cap.stderr.read().decode()[-400:]}")
-    return {"session": demo / "session.mcap", "cameras": demo / "session.cameras.mcap", "hands": hands}
+    return made
 
 
 # -- one run of the CLI in a forked child -----------------------------------------------------------

@@ -73,6 +73,13 @@ def recover(
     )
     if r.chunks_damaged:
         console.print(f"skipped {r.chunks_damaged} damaged chunks")
+    if r.resyncs:
+        console.print(f"the records broke at {r.resyncs} place(s): {r.bytes_skipped} bytes skipped to the next "
+                      "chunk the file's index names")
+    if r.chunks_found_by_index:
+        console.print(f"{r.chunks_found_by_index} chunks the damage hid from the walk were read where the index says")
+    if r.chunks_duplicate:
+        console.print(f"left out {r.chunks_duplicate} byte-for-byte copies of chunks already kept")
     if r.messages_undeclared:
         console.print(f"dropped {r.messages_undeclared} messages of intact chunks: their channels were declared "
                       "only in a damaged chunk and the file has no summary repeating them")
@@ -571,9 +578,12 @@ def catalog_cmd(
         task = bar.add_task("cataloguing", total=None)
         rows = build_catalog(dirs, out, eng, progress=lambda n: bar.advance(task, n))
     verdicts = Counter(r["verdict"] for r in rows if r["kind"] == "session")
+    bad = [r for r in rows if r["kind"] == "unreadable"]
     said = ", ".join(f"{n} {v}" for v, n in sorted(verdicts.items()))
-    console.print(f"{sum(verdicts.values())} sessions ({said}) and {len(rows) - sum(verdicts.values())} derived "
-                  f"files → {out}", soft_wrap=True)
+    console.print(f"{sum(verdicts.values())} sessions ({said}) and {len(rows) - sum(verdicts.values()) - len(bad)} "
+                  f"derived files → {out}", soft_wrap=True)
+    for r in bad:
+        console.print(f"unreadable, catalogued as discard: {r['reasons'][0].removeprefix('unreadable: ')}", soft_wrap=True)
 
 
 def _engine(ray: str | None, workers: int):

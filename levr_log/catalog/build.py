@@ -8,6 +8,11 @@ every check that is not ok (computed over the session and the derived files made
 names its kind, source hash and parameters. Rows are sorted by path and the file is written in
 one go (a `.partial` name, then a rename): the same corpus gives the same catalog.
 
+A file that cannot be read (damaged, or not a levr log) does not stop the catalog: it gets a row of
+kind `unreadable`, verdict `discard` and the reader's sentence as its reason, so a corpus with one
+bad file is still catalogued and `--where "verdict = 'keep'"` leaves the bad file out. The same goes
+for a session whose judgement fails on a damaged chunk.
+
 Both passes run one task per file on the batch engine (`--workers`, `--ray`).
 """
 
@@ -21,10 +26,11 @@ from typing import Any
 
 from levr_log.batch.engine import publish
 from levr_log.errors import UserError
-from levr_log.log import LogFile, topics
+from levr_log.log import LogError, LogFile, topics
 from levr_log.log.metadata import DERIVED_METADATA, EMBODIMENT_METADATA, SESSION_METADATA, file_sha256
 
 SESSION = "session"
+UNREADABLE = "unreadable"
 
 
 def find_mcaps(inputs: Sequence[str | os.PathLike[str]]) -> list[Path]:
@@ -44,16 +50,23 @@ def find_mcaps(inputs: Sequence[str | os.PathLike[str]]) -> list[Path]:
 
 def describe_file(path: Path, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """The file's own row (no verdict yet): identity, span, counts and its metadata's fields."""
-    with LogFile(path) as lf:
-        meta = lf.metadata()
-        counts = {c.topic: c.count for c in lf.channels}
-        start, end, n = lf.start_ns, lf.end_ns, lf.message_count
+    try:
+        with LogFile(path) as lf:
+            meta = lf.metadata()
+            counts = {c.topic: c.count for c in lf.channels}
+            start, end, n = lf.start_ns, lf.end_ns, lf.message_count
+    except LogError as e:
+        meta, counts, start, end, n = {}, {}, 0, 0, 0
+        unreadable = str(e)
+    else:
+        unreadable = ""
     derived = meta.get(DERIVED_METADATA)
     session = meta.get(SESSION_METADATA, {})
     emb = meta.get(EMBODIMENT_METADATA, {})
     cameras = sum(v for t, v in counts.items() if t.startswith("/camera/") and t.endswith("/image"))
     row = {
-        "path": str(path), "name": path.name, "kind": derived.get("kind", "derived") if derived else SESSION,
+        "path": str(path), "name": path.name,
+        "kind": UNREADABLE if unreadable else derived.get("kind", "derived") if derived else SESSION,
         "sha256": file_sha256(path), "size_bytes": path.stat().st_size,
         "duration_s": (end - start) / 1e9 if n else 0.0, "messages": n,
         "hand_frames": counts.get(topics.VR_LEFT_HAND, 0) + counts.get(topics.VR_RIGHT_HAND, 0),
@@ -68,6 +81,8 @@ def describe_file(path: Path, progress: Callable[[int], None] | None = None) -> 
         "source_sha256": (derived or {}).get("source_sha256", ""),
         "params_name": (derived or {}).get("params_name", ""), "params_hash": (derived or {}).get("params_hash", ""),
     }
+    if unreadable:
+        row["unreadable"] = unreadable
     if progress is not None:
         progress(1)
     return row
@@ -78,8 +93,13 @@ def judge_session(files: list[Path], progress: Callable[[int], None] | None = No
     from levr_log.viz.data import load_session
     from levr_log.viz.metrics import session_metrics
 
-    d = load_session(files)
-    m = session_metrics(d)
+    try:
+        d = load_session(files)
+        m = session_metrics(d)
+    except UserError as e:  # a damaged chunk, or a session levr cannot judge: said, not fatal
+        if progress is not None:
+            progress(1)
+        return {"verdict": "discard", "reasons": [f"unreadable: {e}"], "outcome": "", "embodiment": "", "embodiment_hash": ""}
     reasons = [f"{c.name}: {c.value} ({c.rule})" for c in m.checks if c.status in ("warn", "bad")]
     if progress is not None:
         progress(1)
@@ -112,7 +132,8 @@ def build_catalog(inputs: Sequence[str | os.PathLike[str]], out: Path, engine, p
     verdicts = engine.map([Task(_judge_task, [Path(s["path"])] + [Path(d["path"]) for d in derived_of[s["sha256"]]],
                                 s["path"]) for s in sessions], progress)
     for r in rows:
-        r.update(verdict="", reasons=[], outcome="", derived=[])
+        why = r.pop("unreadable", "")
+        r.update(verdict="discard" if why else "", reasons=[f"unreadable: {why}"] if why else [], outcome="", derived=[])
     for s, v in zip(sessions, verdicts, strict=True):
         s.update(v)
         s["derived"] = [{"kind": d["kind"], "path": d["path"], "params_hash": d["params_hash"]}

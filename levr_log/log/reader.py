@@ -235,7 +235,8 @@ class LogFile:
         except LogError:
             raise
         except Exception as e:  # noqa: BLE001 — any library failure here means a damaged file
-            raise LogError(f"{self.path}: a data chunk is corrupt ({_short(e)}); `levr recover` keeps the good ones") from None
+            why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
+            raise LogError(f"{self.path}: a data chunk is corrupt ({why}); `levr recover` keeps the good ones") from None
 
     def scan(self, damage: list[Damage], topics_: Iterable[str] | None = None) -> Iterator[LoggedMessage]:
         """Every readable message in file order, chunk by chunk; each chunk that cannot be read is

@@ -4,6 +4,11 @@ A killed recorder leaves a file without footer or summary, often ending in half 
 records are length-prefixed, so a stream read can walk the file up to the cut, keep each chunk
 whose data decompresses and passes its CRC, and rewrite everything into a valid file.
 
+A finished file whose chain of records breaks in the middle (a length prefix rewritten, a range
+zeroed) keeps the chunks after the break too: the walk goes on at the next chunk the file's own
+summary section indexes, and that chunk is checked like any other. A killed recorder's file has no
+summary, so a break there ends the walk, as a cut does.
+
 A channel (and its schema) is declared once, inside the chunk where it is first used; the summary
 section of a finished file repeats every declaration. So when the declaring chunk is damaged, the
 messages of later intact chunks on that channel are set aside (the chunk's offset and their
@@ -21,6 +26,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
@@ -36,6 +42,11 @@ class RecoverReport:
     bytes_read: int = 0
     chunks_kept: int = 0
     chunks_damaged: int = 0
+    chunks_duplicate: int = 0  # byte-for-byte copies of a chunk already kept, left out
+    # Where the chain of records broke and the walk went on at the next chunk the file's index names.
+    resyncs: int = 0
+    bytes_skipped: int = 0
+    chunks_found_by_index: int = 0  # read where the index says, after the walk had passed them by
     messages: int = 0
     attachments: int = 0
     metadata: int = 0
@@ -77,6 +88,8 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
     with open(src, "rb") as fin, open(tmp, "wb") as fout:
         writer = Writer(fout, compression=CompressionType.ZSTD)
         header_written = False
+        chunk_offsets = _indexed_chunk_offsets(fin, size)
+        fin.seek(0)
         reader = StreamReader(fin, emit_chunks=True, record_size_limit=size)
         # Intact chunks with messages on channels not (yet) declared: chunk offset -> message indices.
         deferred: dict[int, list[int]] = {}
@@ -130,56 +143,83 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
                     else:
                         report.messages_undeclared += 1
 
+        seen_chunks: set[tuple] = set()
+        walked: set[int] = set()
+
+        def keep_chunk(chunk: Chunk, at: int) -> None:
+            inner = _records(chunk)
+            key = (chunk.uncompressed_crc, chunk.message_start_time, chunk.message_end_time,
+                   chunk.uncompressed_size, len(chunk.data))
+            if inner is None:
+                report.chunks_damaged += 1
+            elif key in seen_chunks:  # a copy of a chunk already kept (a range written twice)
+                report.chunks_duplicate += 1
+            else:
+                seen_chunks.add(key)
+                take(inner, at)
+                report.chunks_kept += 1
+
         offset = fin.tell()
         in_summary = False
-        try:
-            for record in reader.records:
-                if not header_written:
-                    writer.start(
-                        profile=getattr(record, "profile", ""),
-                        library=getattr(record, "library", "levr recover"),
-                    )
-                    header_written = True
-                elif in_summary:  # only the repeated declarations matter here
-                    declare(record)
-                    if isinstance(record, Footer):
-                        break
-                elif isinstance(record, Chunk):
-                    try:
-                        inner = breakup_chunk(record, validate_crc=True)
-                    except Exception:  # noqa: BLE001 — a damaged chunk is skipped, not fatal
-                        inner = None
-                    # A chunk whose CRC was never computed (0) is checked by what its messages say.
-                    if inner is None or not all(message_times_plausible(r, record) for r in inner
-                                                if isinstance(r, Message)):
-                        report.chunks_damaged += 1
-                    else:
-                        take(inner, offset)
-                        report.chunks_kept += 1
-                elif isinstance(record, (Schema, Channel)) or (isinstance(record, Message)
-                                                               and message_times_plausible(record)):
-                    take([record])
-                elif isinstance(record, Attachment):
-                    writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type, record.data)
-                    report.attachments += 1
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-                    report.metadata += 1
-                elif type(record).__name__ == "DataEnd":
-                    report.complete = True
-                    in_summary = True
-                offset = fin.tell()
-                if not in_summary:
-                    report.bytes_read = offset
-        except Exception as e:  # noqa: BLE001 — the cut: anything after it is lost
-            if not in_summary:  # a damaged summary costs nothing but the declarations it would repeat
-                report.stopped_because = f"{type(e).__name__}: {e}".strip()[:160]
+        while True:
+            try:
+                for record in reader.records:
+                    if not header_written:
+                        writer.start(
+                            profile=getattr(record, "profile", ""),
+                            library=getattr(record, "library", "levr recover"),
+                        )
+                        header_written = True
+                    elif in_summary:  # only the repeated declarations matter here
+                        declare(record)
+                        if isinstance(record, Footer):
+                            break
+                    elif isinstance(record, Chunk):
+                        walked.add(offset)
+                        keep_chunk(record, offset)
+                    elif isinstance(record, (Schema, Channel)) or (isinstance(record, Message)
+                                                                   and message_times_plausible(record)):
+                        take([record])
+                    elif isinstance(record, Attachment):
+                        writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type, record.data)
+                        report.attachments += 1
+                    elif isinstance(record, Metadata):
+                        writer.add_metadata(record.name, dict(record.metadata))
+                        report.metadata += 1
+                    elif type(record).__name__ == "DataEnd":
+                        report.complete = True
+                        in_summary = True
+                    offset = fin.tell()
+                    if not in_summary:
+                        report.bytes_read = offset
+                break
+            except Exception as e:  # noqa: BLE001 — the records stop parsing here
+                if in_summary:  # a damaged summary costs nothing but the declarations it would repeat
+                    break
+                # Damage that breaks the chain of records (a length rewritten, a range zeroed) need not cost
+                # the chunks after it: the file's own chunk index says where the next one starts.
+                later = [o for o in chunk_offsets if o > offset]
+                if not later or not header_written:
+                    report.stopped_because = f"{type(e).__name__}: {e}".strip()[:160]
+                    break
+                report.bytes_skipped += later[0] - offset
+                report.resyncs += 1
+                offset = later[0]
+                fin.seek(offset)
+                reader = StreamReader(fin, skip_magic=True, emit_chunks=True, record_size_limit=size)
         if not header_written:
             fout.close()
             tmp.unlink(missing_ok=True)
             raise LogError(f"{src}: the file ends inside the MCAP header; there is nothing to recover")
         if not report.complete:
             report.bytes_read = max(report.bytes_read, min(fin.tell(), size))
+        # Chunks the index names that the walk never reached (a garbage record's length can swallow them).
+        for at in chunk_offsets:
+            if at not in walked:
+                chunk = _chunk_at(fin, at, size)
+                if chunk is not None:
+                    report.chunks_found_by_index += 1
+                    keep_chunk(chunk, at)
         for at, indices in deferred.items():
             _write_deferred(fin, at, indices, size, ensure_channel, write, report)
         writer.finish()
@@ -187,15 +227,50 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
     return report
 
 
+def _indexed_chunk_offsets(fin, size: int) -> list[int]:
+    """Where the summary section says the chunks start ([] without a readable one, as a killed
+    recorder leaves). Only a guide: every chunk found there is checked like any other."""
+    try:
+        fin.seek(0)
+        summary = SeekingReader(fin, record_size_limit=size).get_summary()
+    except Exception:  # noqa: BLE001 — a damaged summary only means no guide
+        return []
+    return sorted({ci.chunk_start_offset for ci in summary.chunk_indexes if 0 < ci.chunk_start_offset < size}) if summary else []
+
+
+def _records(chunk: Chunk) -> list | None:
+    """The chunk's records if it is intact: CRC (when computed) and every message's times plausible."""
+    try:
+        inner = breakup_chunk(chunk, validate_crc=True)
+    except Exception:  # noqa: BLE001 — a damaged chunk is skipped, not fatal
+        return None
+    # A chunk whose CRC was never computed (0) is checked by what its messages say.
+    if not all(message_times_plausible(r, chunk) for r in inner if isinstance(r, Message)):
+        return None
+    return inner
+
+
+def _chunk_at(fin, at: int, size: int) -> Chunk | None:
+    """The chunk record at byte `at`, or None when there is none (its records are not checked here)."""
+    try:
+        fin.seek(at)
+        head = fin.read(9)
+        if len(head) != 9 or head[0] != 0x06:
+            return None
+        (length,) = struct.unpack_from("<Q", head, 1)
+        if at + 9 + length > size:
+            return None
+        raw = io.BytesIO(head + fin.read(length))
+        return next((r for r in StreamReader(raw, skip_magic=True, emit_chunks=True, record_size_limit=size).records
+                     if isinstance(r, Chunk)), None)
+    except Exception:  # noqa: BLE001
+        return None
+
+
 def _write_deferred(fin, at: int, indices: list[int], size: int, ensure_channel, write, report: RecoverReport) -> None:
     """Read the intact chunk at `at` again and write its set-aside messages, now that every declaration the
     file still holds has been seen."""
-    fin.seek(at)
-    head = fin.read(9)
-    (length,) = struct.unpack_from("<Q", head, 1)
-    raw = io.BytesIO(head + fin.read(length))
-    chunk = next(r for r in StreamReader(raw, skip_magic=True, emit_chunks=True, record_size_limit=size).records
-                 if isinstance(r, Chunk))
+    chunk = _chunk_at(fin, at, size)
     messages = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
     for i in indices:
         m = messages[i]

@@ -58,5 +58,35 @@ def test_each_kind_of_damage_is_read_or_refused_in_one_sentence(pair, tmp_path, 
             continue
         fixed = file_info(tmp_path / f"{i}.fixed.mcap")
         assert not fixed.damage and sum(t.count for t in fixed.topics) == rep.messages, d.note
-        if kind in ("flip_chunk", "summary", "cut"):  # damage that leaves the stream walkable
+        if kind not in ("duplicate", "splice"):  # all but these leave every intact chunk where the index says
             assert rep.messages >= d.intact_messages(lay), d.note
+
+
+def test_a_damaged_file_does_not_stop_the_catalog(pair, tmp_path):
+    """The corpus is catalogued; the damaged and the cut file are rows of their own, verdict discard with the
+    reader's sentence, so `--where "verdict = 'keep'"` leaves them out."""
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    a, _ = pair
+    data = a.read_bytes()
+    lay = layout(data, chunk_map(a))
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    (corpus / "good.mcap").write_bytes(data)
+    (corpus / "flipped.mcap").write_bytes(damage(data, lay, random.Random(1), b"", "flip_chunk").data)
+    (corpus / "cut.mcap").write_bytes(data[: len(data) // 2])
+    out = tmp_path / "catalog.parquet"
+    r = subprocess.run([sys.executable, "-m", "levr_log.cli", "catalog", str(corpus), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = {x["name"]: x for x in pq.read_table(out).to_pylist()}
+    # (this bare test session is judged on its own merits: no reason of its says it is unreadable)
+    assert rows["good.mcap"]["kind"] == "session" and not any("unreadable" in x for x in rows["good.mcap"]["reasons"])
+    assert rows["cut.mcap"]["kind"] == "unreadable" and "truncated" in rows["cut.mcap"]["reasons"][0]
+    # Its summary is intact, so the row is a session's; judging it reads the damaged chunk.
+    assert rows["flipped.mcap"]["verdict"] == "discard"
+    assert "CRC does not match" in rows["flipped.mcap"]["reasons"][0]
+    assert "unreadable, catalogued as discard" in r.stdout
