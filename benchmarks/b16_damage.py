@@ -130,6 +130,28 @@ def run_forked(argv: list[str], out_dir: Path, limit_s: float) -> Run:
     return Run(code, wall, err.read_text(errors="replace") if err.exists() else "", killed)
 
 
+def warm(argv: list[str]) -> None:
+    """Run `levr ARGV` once in this process (output discarded), so that every lazy import and first-call
+    cache is paid before the forks: their wall times are then the command's own work."""
+    from levr_log.cli import main
+
+    saved = os.dup(1), os.dup(2)
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    sys.argv = ["levr", *argv]
+    try:
+        main()
+    except SystemExit:
+        pass
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        os.close(null)
+
+
 def verdict(r: Run) -> str:
     if r.killed:
         return "hang"
@@ -184,6 +206,9 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
              "cameras": inputs["session"].read_bytes()}
     run_dir = work / command
     run_dir.mkdir(parents=True, exist_ok=True)
+    if command != "export":  # (export starts LeRobot's threads: a forked child must not inherit them)
+        for t in data:
+            warm(argv_for(command, t, inputs[t], inputs, run_dir))
     # The undamaged inputs' wall times, measured the same way: the hang threshold.
     base = {}
     for t in data:
@@ -253,6 +278,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=16)
     ap.add_argument("--commands", default=",".join(CHEAP + HEAVY))
     ap.add_argument("--work", type=Path, default=None, help="keep inputs and the last damaged files here")
+    ap.add_argument("--cli-sample", type=int, default=None, help="damaged files also run as real processes (default 50)")
     args = ap.parse_args()
     files = args.files or (40 if args.quick else 10_000)
     heavy = args.heavy or (4 if args.quick else 500)
@@ -264,10 +290,14 @@ def main() -> None:
         sizes = {k: p.stat().st_size for k, p in inputs.items()}
         print(f"inputs: {json.dumps(sizes)}", file=sys.stderr)
         # Import what every command needs once, before forking (the children share it).
-        import levr_log.cli  # noqa: F401
-        import levr_log.export  # noqa: F401
-        import levr_log.log.recover  # noqa: F401
-        import levr_log.retarget  # noqa: F401
+        import importlib
+
+        wanted = args.commands.split(",")
+        for m in ("levr_log.cli", "levr_log.ui", "levr_log.log.info", "levr_log.log.recover", "levr_log.batch.local",
+                  "levr_log.catalog.build", "levr_log.viz.data", "levr_log.viz.metrics", "levr_log.embodiment",
+                  "pyarrow.parquet", *(["levr_log.retarget", "levr_log.retarget.session"] if "retarget" in wanted else []),
+                  *(["levr_log.export"] if "export" in wanted else [])):
+            importlib.import_module(m)
 
         failed = False
         rows = []
@@ -287,7 +317,8 @@ def main() -> None:
                 row.update(kept=tally.kept, intact=tally.intact, short=tally.recover_short)
             emit(**row)
             rows.append(row)
-        sample = cli_sample(inputs, work, 5 if args.quick else 50, args.seed)
+        n_cli = args.cli_sample if args.cli_sample is not None else (5 if args.quick else 50)
+        sample = cli_sample(inputs, work, n_cli, args.seed)
         emit(command="python -m levr_log.cli (info, recover)", verdicts=dict(sample))
         failed |= sample["crash"] + sample["hang"] > 0
     print(f"\nB16, seed {args.seed}, {time.monotonic() - t_start:.0f} s wall; inputs {sizes}")

@@ -1,9 +1,16 @@
 import os
+import signal
 
 import pytest
 
 # MuJoCo picks its GL backend when first imported; headless machines need EGL.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# A shell that starts `make test` in the background leaves SIGINT ignored, and an ignored signal is
+# inherited by every process a test starts: the tests that stop a `levr` command with Ctrl-C would then
+# see it run on. Python's own handler is not inherited across exec, so the children start as a terminal's would.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # Hypothesis's profile (derandomised, no database, no deadline) and the guard that holds every property
 # test to it; loaded before any test module is imported, so each @settings(...) inherits the profile.
