@@ -38,6 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# The parent forks thousands of children: keep its math libraries single-threaded, so that no pool
+# thread holds a lock at the moment of a fork (a child would wait on it for ever and read as a hang).
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 
 from benchmarks._common import emitter  # noqa: E402
 from tests.reliability.damage import chunk_map  # noqa: E402
