@@ -9,8 +9,9 @@ start-ups; a sample also runs as real `python -m levr_log.cli` processes. Per co
     ok        exit 0 (recover: with how many of the intact chunks' messages it kept)
     refused   a non-zero exit with one `levr: …` sentence on stderr and no traceback
     crash     a traceback, a signal, or a non-zero exit without that sentence
-    hang      over 3× the undamaged input's wall time, twice (a second try tells a busy moment
-              from a damaged file); killed at 10× (at least 20 s)
+    hang      over 3× the undamaged input's wall time, and still over on two more tries, each
+              against the undamaged input timed just before it (a busy moment is not a hang);
+              killed at 10× (at least 20 s)
 
     python benchmarks/b16_damage.py            # 10 000 per cheap reader, 500 each through retarget/export
     python benchmarks/b16_damage.py --quick    # 40 and 4 (make bench)
@@ -156,6 +157,18 @@ def warm(argv: list[str]) -> None:
         os.close(null)
 
 
+def recheck(argv: list[str], undamaged: list[str], run_dir: Path, limit: float, base_s: float) -> str:
+    """A run over 3x the undamaged wall time: a busy moment, or the damage? Twice more, each against the
+    undamaged input timed just before it (so both see the same load): a hang only if it stays over."""
+    v = "hang"
+    for _ in range(2):
+        fresh = run_forked(undamaged, run_dir, limit).wall_s
+        r = run_forked(argv, run_dir, limit)
+        if not r.killed and r.wall_s <= 3 * max(fresh, base_s):
+            return verdict(r)
+    return v
+
+
 def verdict(r: Run) -> str:
     if r.killed:
         return "hang"
@@ -234,9 +247,12 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
         limit = max(10 * base[t], 20.0)
         r = run_forked(argv, run_dir, limit)
         v = verdict(r)
-        if v != "crash" and r.wall_s > 3 * base[t]:  # once more: a busy moment, or the damage?
-            r2 = run_forked(argv, run_dir, limit)
-            v = "hang" if r2.wall_s > 3 * base[t] or r2.killed else verdict(r2)
+        if v != "crash" and r.wall_s > 3 * base[t]:
+            v = recheck(argv, argv_for(command, t, inputs[t], inputs, run_dir), run_dir, limit, base[t])
+            if v == "hang":
+                keep = run_dir / f"hang{i}{ext[t]}"
+                keep.write_bytes(d.data)
+                print(f"  {command}: HANG on {t} {d.kind} ({d.note}); kept as {keep}", file=sys.stderr, flush=True)
         tally.counts[v] += 1
         tally.by_kind.setdefault(d.kind, Counter())[v] += 1
         tally.walls.append(r.wall_s / base[t])
