@@ -16,10 +16,13 @@ from __future__ import annotations
 
 import heapq
 import os
+import struct
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import zstandard
 from google.protobuf.message import DecodeError, Message
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -214,29 +217,65 @@ class LogFile:
         *,
         log_time_order: bool = True,
     ) -> Iterator[LoggedMessage]:
-        """Messages in log-time order (or, cheaper for whole-file scans, file order); `end_ns` is exclusive."""
-        wanted = None if topics_ is None else list(topics_)
+        """Messages in log-time order (ties: file position, as mcap orders them) or, cheaper for whole-file
+        scans, file order; `end_ns` is exclusive. The first damaged chunk ends the stream with a LogError."""
+        wanted = None if topics_ is None else set(topics_)
+        if not self.summary.chunk_indexes:  # messages outside chunks (not levr's writer)
+            yield from self._unchunked(wanted, start_ns, end_ns, log_time_order)
+            return
+        ids = None if wanted is None else {cid for cid, ch in self.summary.channels.items() if ch.topic in wanted}
+        chunks = [ci for ci in self.summary.chunk_indexes if _may_hold(ci, ids, start_ns, end_ns)]
+
+        def picked(ci: ChunkIndex) -> Iterator[tuple]:
+            try:
+                records = self._read_chunk(ci)
+            except Exception as e:  # noqa: BLE001 — any failure reading a chunk means a damaged file
+                why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
+                raise LogError(f"{self.path}: a data chunk is corrupt ({why}); `levr recover` keeps the good ones") from None
+            for r in records:
+                if ((ids is None or r[0] in ids) and (start_ns is None or r[2] >= start_ns)
+                        and (end_ns is None or r[2] < end_ns)):
+                    yield r
+
+        if not log_time_order:
+            for ci in chunks:
+                for r in picked(ci):
+                    yield self._logged(r)
+            return
+        # A k-way merge on plain tuples (C comparisons): a chunk enters at its first message's time and is
+        # decoded when it reaches the front, so at most the overlapping chunks are in memory at once.
+        heap: list[tuple] = [(ci.message_start_time, ci.chunk_start_offset, -1, ci) for ci in chunks]
+        heapq.heapify(heap)
+        while heap:
+            t, at, i, item = heapq.heappop(heap)
+            if i >= 0:
+                yield self._logged(item)
+                continue
+            for j, r in enumerate(picked(item)):
+                heapq.heappush(heap, (r[2], at, j, r))
+
+    def _logged(self, r: tuple) -> LoggedMessage:
+        channel = self.summary.channels[r[0]]
+        schema = self.summary.schemas.get(channel.schema_id)
+        return LoggedMessage(topic=channel.topic, schema_name=schema.name if schema else "", log_time_ns=r[2],
+                             publish_time_ns=r[3], sequence=r[1], data=r[4], file=self.path)
+
+    def _unchunked(self, wanted, start_ns, end_ns, log_time_order) -> Iterator[LoggedMessage]:
         try:
-            for schema, channel, message in self._reader.iter_messages(
-                topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=log_time_order
+            for schema, channel, m in self._reader.iter_messages(
+                topics=None if wanted is None else list(wanted), starting_at=start_ns, ending_before=end_ns,
+                log_time_order=log_time_order,
             ):
-                if not (0 <= message.log_time < INT64_END and 0 <= message.publish_time < INT64_END):
+                if not message_times_plausible(m):
                     raise LogError(f"{self.path}: a {channel.topic} message has a time no clock gives "
-                                   f"({message.log_time} ns); the file is damaged — `levr recover` keeps the good chunks")
-                yield LoggedMessage(
-                    topic=channel.topic,
-                    schema_name=schema.name if schema else "",
-                    log_time_ns=message.log_time,
-                    publish_time_ns=message.publish_time,
-                    sequence=message.sequence,
-                    data=message.data,
-                    file=self.path,
-                )
+                                   f"({m.log_time} ns); the file is damaged — `levr recover` keeps the good parts")
+                yield LoggedMessage(topic=channel.topic, schema_name=schema.name if schema else "",
+                                    log_time_ns=m.log_time, publish_time_ns=m.publish_time, sequence=m.sequence,
+                                    data=m.data, file=self.path)
         except LogError:
             raise
         except Exception as e:  # noqa: BLE001 — any library failure here means a damaged file
-            why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
-            raise LogError(f"{self.path}: a data chunk is corrupt ({why}); `levr recover` keeps the good ones") from None
+            raise LogError(f"{self.path}: a record is corrupt ({_short(e)}); `levr recover` keeps the good ones") from None
 
     def scan(self, damage: list[Damage], topics_: Iterable[str] | None = None) -> Iterator[LoggedMessage]:
         """Every readable message in file order, chunk by chunk; each chunk that cannot be read is
@@ -244,7 +283,7 @@ class LogFile:
         wanted = None if topics_ is None else set(topics_)
         indexes = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
         if not indexes:  # messages outside chunks (not levr's writer): one stream, no chunk to skip
-            yield from self.messages(wanted, log_time_order=False)
+            yield from self._unchunked(wanted, None, None, False)
             return
         for ci in indexes:
             try:
@@ -254,17 +293,13 @@ class LogFile:
                 damage.append(Damage(ci.chunk_start_offset, "chunk", why))
                 continue
             for r in records:
-                channel = self.summary.channels[r.channel_id]
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                schema = self.summary.schemas.get(channel.schema_id)
-                yield LoggedMessage(topic=channel.topic, schema_name=schema.name if schema else "",
-                                    log_time_ns=r.log_time, publish_time_ns=r.publish_time, sequence=r.sequence,
-                                    data=r.data, file=self.path)
+                if wanted is None or self.summary.channels[r[0]].topic in wanted:
+                    yield self._logged(r)
 
-    def _read_chunk(self, ci: ChunkIndex) -> list[McapMessage]:
-        """The chunk's messages, checked: its record where the index says, its CRC, every message's
-        channel known and its times inside the span the chunk declares."""
+    def _read_chunk(self, ci: ChunkIndex) -> list[tuple]:
+        """The chunk's messages as (channel id, sequence, log time, publish time, data), checked: its record
+        where the index says, its CRC, every message's channel declared and its times inside the span
+        the chunk declares."""
         self._fh.seek(ci.chunk_start_offset)
         head = self._fh.read(9)
         if len(head) != 9 or head[0] != CHUNK_OPCODE:
@@ -275,15 +310,13 @@ class LogFile:
         chunk = Chunk.read(ReadDataStream(self._fh))
         if chunk.uncompressed_size > max(64 * length, 2**26):
             raise LogError(f"it claims {chunk.uncompressed_size} bytes uncompressed from {length}")
-        out = []
-        for r in breakup_chunk(chunk, validate_crc=True):
-            if not isinstance(r, McapMessage):
-                continue
-            if r.channel_id not in self.summary.channels:
-                raise LogError(f"a message names channel {r.channel_id}, which the file does not declare")
-            if not message_times_plausible(r, chunk):
-                raise LogError(f"a message's time ({r.log_time} ns) is outside the chunk's span")
-            out.append(r)
+        out = _chunk_messages(chunk)
+        channels, lo, hi = self.summary.channels, chunk.message_start_time, chunk.message_end_time
+        for r in out:
+            if r[0] not in channels:
+                raise LogError(f"a message names channel {r[0]}, which the file does not declare")
+            if not (lo <= r[2] <= hi < INT64_END and 0 <= r[3] < INT64_END):
+                raise LogError(f"a message's time ({r[2]} ns) is outside the chunk's span")
         return out
 
     def close(self) -> None:
@@ -340,6 +373,49 @@ class SessionReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_RECORD = struct.Struct("<BQ")  # opcode, length
+_MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time (then the data)
+MESSAGE_OPCODE = 0x05
+
+
+def _chunk_messages(chunk: Chunk) -> list[tuple]:
+    """The messages of a chunk's records as (channel id, sequence, log time, publish time, data), its
+    CRC checked. One struct unpack per record: the chunk is where every reader spends its time."""
+    if chunk.compression == "zstd":
+        buf = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "":
+        buf = chunk.data
+    else:  # lz4 and anything else mcap knows: its own (slower) path
+        return [(r.channel_id, r.sequence, r.log_time, r.publish_time, r.data)
+                for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, McapMessage)]
+    if chunk.uncompressed_crc and zlib.crc32(buf) != chunk.uncompressed_crc:
+        raise CRCValidationError(expected=chunk.uncompressed_crc, actual=zlib.crc32(buf), record=chunk)
+    out, pos, n = [], 0, len(buf)
+    record, message = _RECORD.unpack_from, _MESSAGE.unpack_from
+    while pos < n:
+        if pos + 9 > n:
+            raise LogError("a record runs past the chunk's end")
+        op, length = record(buf, pos)
+        body, pos = pos + 9, pos + 9 + length
+        if pos > n:
+            raise LogError("a record runs past the chunk's end")
+        if op == MESSAGE_OPCODE:
+            if length < _MESSAGE.size:
+                raise LogError("a message record is shorter than its header")
+            out.append((*message(buf, body), bytes(buf[body + _MESSAGE.size: pos])))
+    return out
+
+
+def _may_hold(ci: ChunkIndex, ids: set[int] | None, start_ns: int | None, end_ns: int | None) -> bool:
+    """Whether the chunk can hold messages of these channels in [start_ns, end_ns), by its index alone."""
+    if start_ns is not None and ci.message_end_time < start_ns:
+        return False
+    if end_ns is not None and ci.message_start_time >= end_ns:
+        return False
+    # An index without message-index offsets does not say which channels the chunk holds.
+    return ids is None or not ci.message_index_offsets or any(c in ids for c in ci.message_index_offsets)
 
 
 def message_times_plausible(m: McapMessage, chunk: Chunk | None = None) -> bool:
