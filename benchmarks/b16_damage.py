@@ -204,6 +204,14 @@ def targets_for(command: str) -> list[str]:
         command, ["session", "cameras", "hands"])
 
 
+STOP = False
+
+
+def _stop(*_: object) -> None:
+    global STOP
+    STOP = True
+
+
 @dataclass
 class Tally:
     counts: Counter = field(default_factory=Counter)
@@ -267,8 +275,11 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
             tally.intact += intact
             if kept < intact and len(tally.recover_short) < 5:
                 tally.recover_short.append(f"{t} {d.kind} ({d.note}): kept {kept} of {intact}")
-        if (i + 1) % 500 == 0:
-            print(f"  {command}: {i + 1}/{n} {dict(tally.counts)}", file=sys.stderr, flush=True)
+        if (i + 1) % 500 == 0 or STOP:
+            kept = f", kept {tally.kept} of {tally.intact}" if command == "recover" else ""
+            print(f"  {command}: {i + 1}/{n} {dict(tally.counts)}{kept}", file=sys.stderr, flush=True)
+        if STOP:  # SIGTERM: report what was tried so far, as a row like any other
+            break
     return tally, base
 
 
@@ -300,6 +311,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=None, help="keep inputs and the last damaged files here")
     ap.add_argument("--cli-sample", type=int, default=None, help="damaged files also run as real processes (default 50)")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, _stop)
     files = args.files or (40 if args.quick else 10_000)
     heavy = args.heavy or (4 if args.quick else 500)
     t_start = time.monotonic()
@@ -327,7 +339,7 @@ def main() -> None:
             tally, base = campaign(command, n, args.seed, inputs, work)
             bad = tally.counts["crash"] + tally.counts["hang"]
             failed |= bad > 0
-            row = dict(command=command, files=n, **{k: tally.counts.get(k, 0) for k in ("ok", "refused", "crash", "hang")},
+            row = dict(command=command, files=sum(tally.counts.values()), **{k: tally.counts.get(k, 0) for k in ("ok", "refused", "crash", "hang")},
                        by_kind={k: dict(v) for k, v in sorted(tally.by_kind.items())},
                        undamaged_wall_s={k: round(v, 3) for k, v in base.items()},
                        wall_ratio_p99=round(sorted(tally.walls)[int(0.99 * (len(tally.walls) - 1))], 2),
@@ -337,7 +349,9 @@ def main() -> None:
                 row.update(kept=tally.kept, intact=tally.intact, short=tally.recover_short)
             emit(**row)
             rows.append(row)
-        n_cli = args.cli_sample if args.cli_sample is not None else (5 if args.quick else 50)
+            if STOP:
+                break
+        n_cli = 0 if STOP else args.cli_sample if args.cli_sample is not None else (5 if args.quick else 50)
         sample = cli_sample(inputs, work, n_cli, args.seed)
         emit(command="python -m levr_log.cli (info, recover)", verdicts=dict(sample))
         failed |= sample["crash"] + sample["hang"] > 0
