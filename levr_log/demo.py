@@ -138,6 +138,9 @@ def _run(args: list[str], log: Path | None = None, *, check: bool = True) -> sub
     return res
 
 
+HOLD_S = 5.0  # how long the stand-in Quest holds its last pose after the motion
+
+
 def _live(out: Path, session: Path, seconds: float, children: _Children) -> None:
     """Sim robot server + stand-in Quest → `levr teleop` for `seconds`, stopped like an operator would."""
     from levr_log.ui import console
@@ -155,11 +158,17 @@ def _live(out: Path, session: Path, seconds: float, children: _Children) -> None
     _wait_port(quest_port, teleop, "levr teleop")
     console.print(f"robot server on 127.0.0.1:{robot_port}, teleop listening on {quest_port}; "
                   f"streaming {seconds:g} s of the orange-cube motion…")
-    quest = children.start("sim-quest", ["sim-quest", "--motion", "pick_cube", "--duration", f"{seconds:g}",
+    # The stand-in streams on past the motion (holding its last pose) and the recording stops while it still
+    # does, as an operator stops it with the headset on: the session's last action then lies next to its
+    # end however late a busy machine delivers the stop, where stopping after the stream had ended left a
+    # gap that grew with the machine's load (export refuses an action track ending > 1 s early).
+    quest = children.start("sim-quest", ["sim-quest", "--motion", "pick_cube", "--duration", f"{seconds + HOLD_S:g}",
                                          "--port", str(quest_port)])
-    quest.wait()
-    time.sleep(0.5)  # the last frames reach the robot; then stop as an operator would (Ctrl-C)
-    os.killpg(teleop.pid, signal.SIGTERM)
+    try:
+        quest.wait(seconds + 0.5)  # the motion, and its last frames reaching the robot
+    except subprocess.TimeoutExpired:
+        pass
+    os.killpg(teleop.pid, signal.SIGTERM)  # stop as an operator would (Ctrl-C)
     teleop.wait(60)
     sys.stdout.write((logs / "teleop.log").read_text())
     if teleop.returncode != 0:
