@@ -9,9 +9,9 @@ start-ups; a sample also runs as real `python -m levr_log.cli` processes. Per co
     ok        exit 0 (recover: with how many of the intact chunks' messages it kept)
     refused   a non-zero exit with one `levr: …` sentence on stderr and no traceback
     crash     a traceback, a signal, or a non-zero exit without that sentence
-    hang      over 3× the undamaged input's wall time, and still over on two more tries, each
-              against the undamaged input timed just before it (a busy moment is not a hang);
-              killed at 10× (at least 20 s)
+    hang      over 3× the undamaged input's wall time, still over on two more tries each against
+              the undamaged input timed just before it, and again on three tries at the end of
+              the run (a busy moment is not a hang); killed at 10× (at least 20 s)
 
     python benchmarks/b16_damage.py            # 10 000 per cheap reader, 500 each through retarget/export
     python benchmarks/b16_damage.py --quick    # 40 and 4 (make bench)
@@ -91,6 +91,7 @@ class Run:
     wall_s: float
     stderr: str
     killed: bool = False
+    cpu_s: float = 0.0  # the child's user + system time
 
 
 def run_forked(argv: list[str], out_dir: Path, limit_s: float) -> Run:
@@ -120,9 +121,11 @@ def run_forked(argv: list[str], out_dir: Path, limit_s: float) -> Run:
             os._exit(code)
     killed = False
     deadline = t0 + limit_s
+    cpu = 0.0
     while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
+        done, status, usage = os.wait4(pid, os.WNOHANG)
         if done:
+            cpu = usage.ru_utime + usage.ru_stime
             break
         if time.monotonic() > deadline:
             os.kill(pid, signal.SIGKILL)
@@ -132,7 +135,7 @@ def run_forked(argv: list[str], out_dir: Path, limit_s: float) -> Run:
         time.sleep(0.002)
     wall = time.monotonic() - t0
     code = status if killed else (os.waitstatus_to_exitcode(status))
-    return Run(code, wall, err.read_text(errors="replace") if err.exists() else "", killed)
+    return Run(code, wall, err.read_text(errors="replace") if err.exists() else "", killed, cpu)
 
 
 def warm(argv: list[str]) -> None:
@@ -220,6 +223,7 @@ class Tally:
     kept: int = 0
     intact: int = 0
     recover_short: list = field(default_factory=list)
+    retimed: list = field(default_factory=list)  # slow runs timed again at the end, and their verdicts
     walls: list = field(default_factory=list)
 
 
@@ -245,6 +249,7 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
             walls.append(r.wall_s)
         base[t] = statistics.median(walls)
     tally = Tally()
+    candidates: list = []
     ext = {"session": ".mcap", "cameras": ".cameras.mcap", "hands": ".mcap"}
     for i in range(n):
         t = targets_for(command)[i % len(targets_for(command))]
@@ -257,10 +262,12 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
         v = verdict(r)
         if v != "crash" and r.wall_s > 3 * base[t]:
             v = recheck(argv, argv_for(command, t, inputs[t], inputs, run_dir), run_dir, limit, base[t])
-            if v == "hang":
+            if v == "hang":  # a candidate: timed again at the end, when the machine may be quieter
                 keep = run_dir / f"hang{i}{ext[t]}"
                 keep.write_bytes(d.data)
-                print(f"  {command}: HANG on {t} {d.kind} ({d.note}); kept as {keep}", file=sys.stderr, flush=True)
+                candidates.append((t, d, keep))
+                print(f"  {command}: slow on {t} {d.kind} ({d.note}); kept as {keep}", file=sys.stderr, flush=True)
+                v = "slow"
         tally.counts[v] += 1
         tally.by_kind.setdefault(d.kind, Counter())[v] += 1
         tally.walls.append(r.wall_s / base[t])
@@ -280,6 +287,25 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
             print(f"  {command}: {i + 1}/{n} {dict(tally.counts)}{kept}", file=sys.stderr, flush=True)
         if STOP:  # SIGTERM: report what was tried so far, as a row like any other
             break
+    # A candidate hangs only if it is still over 3x the undamaged input, timed just before it, three times
+    # running now; otherwise it takes the verdict of its last run.
+    for t, d, keep in candidates:
+        v = "hang"
+        for _ in range(3):
+            r = run_forked(argv_for(command, t, keep, inputs, run_dir), run_dir, max(10 * base[t], 20.0))
+            fresh = run_forked(argv_for(command, t, inputs[t], inputs, run_dir), run_dir, max(10 * base[t], 20.0))
+            if not r.killed and r.wall_s <= 3 * fresh.wall_s:
+                v = verdict(r)
+                break
+        tally.counts["slow"] -= 1
+        tally.counts[v] += 1
+        tally.by_kind[d.kind]["slow"] -= 1
+        tally.by_kind[d.kind][v] += 1
+        tally.retimed.append(f"{t} {d.kind} ({d.note}): {v}")
+        if v == "hang":
+            tally.examples.setdefault("hang", []).append((t, d.kind, d.note, str(keep)))
+    tally.counts = +tally.counts
+    tally.by_kind = {k: +c for k, c in tally.by_kind.items()}
     return tally, base
 
 
@@ -344,6 +370,7 @@ def main() -> None:
                        undamaged_wall_s={k: round(v, 3) for k, v in base.items()},
                        wall_ratio_p99=round(sorted(tally.walls)[int(0.99 * (len(tally.walls) - 1))], 2),
                        failures=[e for v in ("crash", "hang") for e in tally.examples.get(v, [])][:5],
+                       retimed=tally.retimed[:10], retimed_n=len(tally.retimed),
                        wall_s=round(time.monotonic() - t0, 1))
             if command == "recover":
                 row.update(kept=tally.kept, intact=tally.intact, short=tally.recover_short)
