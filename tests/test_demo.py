@@ -31,7 +31,11 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
     session = out / "session.mcap"
     with LogFile(session) as lf:
         counts = {c.topic: c.count for c in lf.channels}
-    assert counts[topics.VR_RIGHT_HAND] > 500 and counts[topics.RETARGET_ARM] == counts[topics.VR_RIGHT_HAND]
+    # The demo stops the recording while the stand-in still streams (as an operator would): the frames that
+    # arrive while the stop is under way are recorded but may not be retargeted. That tail stays short — the
+    # export below refuses an action track that ends over 1 s early — and everything before it is retargeted.
+    hands, arm = counts[topics.VR_RIGHT_HAND], counts[topics.RETARGET_ARM]
+    assert hands > 500 and 0.9 * hands <= arm <= hands, (hands, arm)
     # The sim's state at every tick; how many ticks the recording held is how fast the sim ran.
     assert counts[topics.SIM_STATE] > 1000 and not any(t.startswith("/camera/") for t in counts)
     with SessionReader([session]) as r:
