@@ -230,7 +230,7 @@ class LogFile:
             try:
                 records = self._read_chunk(ci)
             except Exception as e:  # noqa: BLE001 — any failure reading a chunk means a damaged file
-                why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
+                why = _damage_said(e)
                 raise LogError(f"{self.path}: a data chunk is corrupt ({why}); `levr recover` keeps the good ones") from None
             for r in records:
                 if ((ids is None or r[0] in ids) and (start_ns is None or r[2] >= start_ns)
@@ -289,7 +289,7 @@ class LogFile:
             try:
                 records = self._read_chunk(ci)
             except Exception as e:  # noqa: BLE001 — any failure reading a chunk is that chunk's damage
-                why = "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
+                why = _damage_said(e)
                 damage.append(Damage(ci.chunk_start_offset, "chunk", why))
                 continue
             for r in records:
@@ -442,6 +442,11 @@ def _summary_lies(summary: Summary, size: int) -> str:
     if st is not None and st.message_count and st.message_start_time > st.message_end_time:
         return "its span runs backwards"
     return ""
+
+
+def _damage_said(e: BaseException) -> str:
+    """Why a chunk could not be read, in words."""
+    return "its CRC does not match its contents" if isinstance(e, CRCValidationError) else _short(e)
 
 
 def _short(e: BaseException) -> str:
