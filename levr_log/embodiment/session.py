@@ -35,8 +35,11 @@ def _from(lf: LogFile) -> Robot:
     data = lf.attachment(EMBODIMENT_ATTACHMENT)
     if data is None:
         raise EmbodimentError(f"{lf.path}: names embodiment {record.get('name')!r} but lacks its {EMBODIMENT_ATTACHMENT}")
-    return parse_embodiment(data.decode("utf-8"), source=f"{lf.path}: {EMBODIMENT_ATTACHMENT}",
-                            label=record.get("name", "recorded"))
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise EmbodimentError(f"{lf.path}: its {EMBODIMENT_ATTACHMENT} is not text (the attachment is damaged)") from None
+    return parse_embodiment(text, source=f"{lf.path}: {EMBODIMENT_ATTACHMENT}", label=record.get("name", "recorded"))
 
 
 def embodiment_arg(spec: str | os.PathLike[str] | None, session: str | os.PathLike[str] | None = None) -> Robot:

@@ -37,6 +37,7 @@ from levr_log.log import schemas, topics
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 CHUNK_OPCODE = 0x06
+ATTACHMENT_OPCODE = 0x09
 # Every time and count levr handles is a signed 64-bit integer downstream (numpy, Arrow, Parquet).
 INT64_END = 2**63
 
@@ -197,10 +198,36 @@ class LogFile:
             raise LogError(f"{self.path}: a metadata record is corrupt ({_short(e)})") from None
 
     def attachments(self) -> list[Attachment]:
+        """Every attachment the summary indexes, each checked against its CRC (mcap's reader does not)."""
         try:
-            return list(self._reader.iter_attachments())
+            return [self._read_attachment(ai) for ai in self.summary.attachment_indexes]
         except Exception as e:  # noqa: BLE001
-            raise LogError(f"{self.path}: an attachment is corrupt ({_short(e)})") from None
+            why = e.args[0] if isinstance(e, LogError) else _short(e)
+            raise LogError(f"{self.path}: an attachment is corrupt ({why}); `levr recover` keeps the messages") from None
+
+    def _read_attachment(self, ai) -> Attachment:
+        # opcode, u64 length, then log time, create time, name, media type, data and a CRC-32 of those
+        if ai.offset + ai.length > self.size or ai.length < 9 + 8 + 8 + 4 + 4 + 8 + 4:
+            raise LogError("its index points outside the file")
+        self._fh.seek(ai.offset)
+        rec = self._fh.read(ai.length)
+        if rec[0] != ATTACHMENT_OPCODE or 9 + int.from_bytes(rec[1:9], "little") != ai.length:
+            raise LogError("its index points at something that is not an attachment")
+        body, crc = rec[9:-4], int.from_bytes(rec[-4:], "little")
+        if crc and zlib.crc32(body) != crc:
+            raise LogError("its CRC does not match its contents")
+        log_time, create_time = struct.unpack_from("<QQ", body, 0)
+        at = 16
+        fields = []
+        for _ in range(2):
+            (n,) = struct.unpack_from("<I", body, at)
+            fields.append(body[at + 4 : at + 4 + n].decode("utf-8"))
+            at += 4 + n
+        (n,) = struct.unpack_from("<Q", body, at)
+        if at + 8 + n != len(body):
+            raise LogError("its lengths do not add up")
+        return Attachment(create_time=create_time, log_time=log_time, name=fields[0], media_type=fields[1],
+                          data=body[at + 8 :])
 
     def attachment(self, name: str) -> bytes | None:
         for a in self.attachments():

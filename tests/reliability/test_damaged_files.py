@@ -66,21 +66,22 @@ def test_flipped_bytes_lose_only_their_chunk(session, tmp_path_factory, chunk, s
 
 
 def test_the_flip_that_once_crashed_levr_info(session, tmp_path):
-    """Bytes 23677 ^ 0x31, 23751 ^ 0xc8 and 23974 ^ 0x03 of the fixture, all in the chunk at byte 23512:
+    """Bytes 23677 ^ 0x31, 23751 ^ 0xc8 and 23974 ^ 0x03 of the fixture as it was then (since schemas/levr.proto
+    grew by a hold reason, 22 bytes later: 23699, 23773, 23996), all in its 20th chunk:
     read without its CRC checked, that chunk decoded into a message whose log time was beyond 2⁶³ ns and
     `levr info` died of an OverflowError. Now the CRC fails, info summarises the other 46 chunks and
     names the damaged one, and the exit is one sentence."""
     span = chunk_map(session)[ONCE_CRASHED["chunk"]]
-    assert span.start == 23512, "the fixture's layout changed: find this damage's new place"
+    assert span.start == 23534, "the fixture's layout changed: find this damage's new place"
     data = bytearray(session.read_bytes())
     for at, mask in ONCE_CRASHED["spots"]:
         data[span.records_start + at] ^= mask
-    assert [span.records_start + at for at, _ in ONCE_CRASHED["spots"]] == [23677, 23751, 23974]
+    assert [span.records_start + at for at, _ in ONCE_CRASHED["spots"]] == [23699, 23773, 23996]
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
 
     info = file_info(bad)
-    assert info.damage == ["chunk at byte 23512: its CRC does not match its contents"]
+    assert info.damage == ["chunk at byte 23534: its CRC does not match its contents"]
     assert sum(t.count for t in info.topics) == 1600 - span.messages and info.messages_unread == span.messages
 
     r = subprocess.run([sys.executable, "-m", "levr_log.cli", "info", str(bad)], capture_output=True, text=True,
@@ -88,7 +89,7 @@ def test_the_flip_that_once_crashed_levr_info(session, tmp_path):
     assert r.returncode != 0 and "Traceback" not in r.stderr
     [line] = r.stderr.strip().splitlines()
     assert line.startswith("levr: ") and "damaged" in line and "levr recover" in line
-    assert "/session/events" in r.stdout and "damaged chunk at byte 23512" in r.stdout
+    assert "/session/events" in r.stdout and "damaged chunk at byte 23534" in r.stdout
 
 
 def test_two_hundred_random_offsets(session, tmp_path):
@@ -131,3 +132,35 @@ def test_a_killed_file_without_summary_cannot_name_a_channel_declared_only_in_a_
     cut.write_bytes(bytes(whole))
     rep = recover(cut, tmp_path / "fixed2.mcap")
     assert rep.messages == intact and rep.messages_undeclared == 0 and rep.complete
+
+
+def test_a_flipped_attachment_is_damage_not_a_crash(tmp_path):
+    """Found by the B16 campaign (catalog, seed 16, files 1742 and 1907 of a `levr capture` of two hands):
+    bytes flipped inside the embodiment's YAML attachment. mcap's reader does not check an attachment's
+    CRC, so the robot description decoded into bytes that are not UTF-8 and `levr catalog` printed a
+    UnicodeDecodeError. Now the CRC is checked: the reader says the attachment is corrupt, catalog gives
+    the session a `discard` row with that sentence, and retarget refuses in one sentence."""
+    from levr_log.embodiment import load_embodiment
+    from levr_log.embodiment.session import record
+    from levr_log.log import LogError, LogFile
+
+    meta, files = record(load_embodiment("franka_xhand"))
+    src = tmp_path / "s.mcap"
+    with SessionWriter(src, metadata={"levr.session": {"kind": "test"}, "levr.embodiment": meta},
+                       attachments=files, live=False) as w:
+        for i in range(10):
+            w.write(topics.SESSION_EVENTS, pb.SessionEvent(kind=pb.SessionEvent.NOTE, text=f"e{i}"), T0 + i * 10**6)
+    with LogFile(src) as lf:
+        ai = next(a for a in lf.summary.attachment_indexes if a.name == "embodiment.yaml")
+    data = bytearray(src.read_bytes())
+    data[ai.offset + ai.length - 40] ^= 0x8C  # inside the YAML text, before the CRC
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with LogFile(bad) as lf, pytest.raises(LogError, match="attachment is corrupt .its CRC does not match"):
+        lf.attachments()
+    assert cli_sentence("catalog", str(bad), "--out", str(tmp_path / "c.parquet")) == ""
+    import pyarrow.parquet as pq
+
+    [row] = pq.read_table(tmp_path / "c.parquet").to_pylist()
+    assert row["verdict"] == "discard" and "attachment is corrupt" in str(row["reasons"])
+    assert cli_sentence("retarget", str(bad), "--out", str(tmp_path / "r")) == ""

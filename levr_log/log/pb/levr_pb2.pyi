@@ -30,6 +30,7 @@ class HoldReason(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     HOLD_INVALID_INPUT: _ClassVar[HoldReason]
     HOLD_NOT_ANCHORED: _ClassVar[HoldReason]
     HOLD_OPTIMIZER_FAILED: _ClassVar[HoldReason]
+    HOLD_BRANCH_SEAM: _ClassVar[HoldReason]
 DIALECT_UNSPECIFIED: Dialect
 LEGACY_TCP: Dialect
 HTS_V1: Dialect
@@ -45,6 +46,7 @@ HOLD_CLUTCH: HoldReason
 HOLD_INVALID_INPUT: HoldReason
 HOLD_NOT_ANCHORED: HoldReason
 HOLD_OPTIMIZER_FAILED: HoldReason
+HOLD_BRANCH_SEAM: HoldReason
 
 class RawLine(_message.Message):
     __slots__ = ("data", "transport", "peer", "connection_id", "line_index", "packet_index", "recv_mono_ns", "recv_wall_ns", "reject_reason", "truncated")
