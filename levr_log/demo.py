@@ -32,7 +32,7 @@ from levr_log.errors import UserError
 
 MARKER = ".levr-demo"
 TASK = "pick the orange cube and put it in the blue bin"
-PARAMS = ("xhand_franka", "xhand_franka_smooth")
+PARAMS = ("xhand_franka_v3", "xhand_franka")
 REPO_ID = "local/levr_demo"
 
 
@@ -201,14 +201,14 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
              logs / "export.log")
         console.print(_reload(dataset))
 
-        _step("4/7 re-retarget offline with a second parameter set, side by side")
+        _step("4/7 re-retarget offline: levr's default parameters beside the recorded reference's, side by side")
         derived = out / "retargeted"
         _run(["retarget", str(session), "--compare", *PARAMS, "--out", str(derived)], logs / "retarget.log")
-        smooth = _derived_for(derived, PARAMS[1])
+        followed = _derived_for(derived, PARAMS[0])
 
-        _step(f"5/7 replay the {PARAMS[1]} actions into MuJoCo, rendering the three cameras")
+        _step(f"5/7 replay the {PARAMS[0]} actions into MuJoCo, rendering the three cameras")
         video = out / "replay.mp4"
-        _run(["replay", str(session), "--retargeted", str(smooth), "--to", "mujoco", "--render", str(video),
+        _run(["replay", str(session), "--retargeted", str(followed), "--to", "mujoco", "--render", str(video),
               "--log", str(out / "replay.mcap")], logs / "replay.log")
 
         _step("6/7 a Rerun recording of the session, its cameras and both retargeting runs")

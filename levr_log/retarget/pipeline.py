@@ -29,6 +29,7 @@ from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget.ee import HandOutput, make_branch
 from levr_log.retarget.frames import Anchor, intent_target, matrix_to_quat, pose_matrix, quat_to_matrix
 from levr_log.retarget.ik import ArmSolution, make_ik
+from levr_log.retarget.limiter import RateLimiter
 from levr_log.retarget.params import RetargetParams
 
 _EV = pb.SessionEvent
@@ -51,6 +52,8 @@ class RetargetPipeline:
         self._lo, self._hi = self.robot.arm_limits.q_min, self.robot.arm_limits.q_max
         self._arm_names = list(self.robot.arm_joints)
         self._ee_names = list(self.robot.ee_joints)
+        lim = self.robot.arm_limits
+        self._limiter = RateLimiter(lim.v_max, lim.a_max) if params.arm.within_limits else None
         self.counters: Counter[str] = Counter()
         self.reset()
 
@@ -61,6 +64,9 @@ class RetargetPipeline:
         self._anchor: Anchor | None = None
         self._next_anchor_q: np.ndarray | None = None
         self._q_arm = self._home.copy()  # the last arm target: what a hold repeats
+        self._q_ik = self._home.copy()  # the last IK solution (the same unless `arm.within_limits`)
+        if self._limiter is not None:
+            self._limiter.reset()
         self._cold = True  # the next solve searches afresh (first frame, re-anchor, after a failure)
         self._clutch_event = False
         self._clutch_fist = False
@@ -110,6 +116,10 @@ class RetargetPipeline:
             arm, target = self._arm_step(msg)
             t1 = time.thread_time_ns()
             hand = self._hand_step(msg, t_ns)
+        if self._limiter is not None:
+            # Solved or held, the command moves towards the last solution within the arm's limits: a
+            # hold brakes to rest instead of stopping dead.
+            self._q_arm = self._limiter(self._q_ik, t_ns / 1e9)
         t2 = time.thread_time_ns()
         return [
             (topics.RETARGET_ARM, self._arm_msg(arm, target, t_ns, t1 - t0)),
@@ -131,16 +141,20 @@ class RetargetPipeline:
         q_vr /= n
         if self._anchor is None:
             q_a = self._next_anchor_q if self._next_anchor_q is not None else self._q_arm
+            if self._next_anchor_q is not None and self._limiter is not None:
+                self._limiter.reset()  # an ANCHOR event gives the robot's joints: the command starts there
             T = self.arm.fk_tool(q_a)
             self._anchor = Anchor(p_vr, q_vr, T[:3, 3].copy(), matrix_to_quat(T[:3, :3]))
-            self._q_arm, self._cold, self._next_anchor_q = q_a.copy(), True, None
+            self._q_arm, self._q_ik, self._cold, self._next_anchor_q = q_a.copy(), q_a.copy(), True, None
         a = self.params.arm
         target = intent_target(self._anchor, p_vr, q_vr, a.M, a.scale, a.max_displacement_m)
         sol = self.arm.solve(pose_matrix(target.p_tool_base, quat_to_matrix(target.q_tool_base)),
-                             self._q_arm, self._cold)
+                             self._q_ik, self._cold)
         self._cold = sol.q is None  # after a failure the next frame searches afresh
         if sol.q is not None:
-            self._q_arm = sol.q
+            self._q_ik = sol.q
+            if self._limiter is None:
+                self._q_arm = sol.q
         return sol, target
 
     def _hand_step(self, msg: pb.HandTracking, t_ns: int) -> HandOutput:

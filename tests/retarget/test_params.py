@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 
 from levr_log.errors import UserError
 from levr_log.retarget.params import (
-    DEFAULT_PARAMS,
     ParamsError,
     RetargetParams,
     load_params,
@@ -30,14 +29,15 @@ def test_shipped_sets_load_and_differ():
 
 
 def test_the_default_file_spells_out_the_code_defaults():
-    # A file with only version+name must mean the same as the shipped reference set.
-    shipped = load_params(DEFAULT_PARAMS)
+    # A file with only version+name must mean the same as the shipped reference set (the recorded
+    # configuration; levr's default set is xhand_franka_v3, which changes the arm and the hand).
+    shipped = load_params("xhand_franka")
     minimal = RetargetParams(version=1, name=shipped.name, description=shipped.description)
     assert minimal.hash == shipped.hash
 
 
 def test_reference_values_from_the_spec():
-    p = load_params()
+    p = load_params("xhand_franka")
     assert p.arm.M.tolist() == [[0, 0, 1], [-1, 0, 0], [0, 1, 0]]
     assert p.arm.max_displacement_m == 0.75
     from levr_log.embodiment import load_embodiment
@@ -124,7 +124,7 @@ def test_missing_file_names_the_shipped_sets(tmp_path):
 
 
 def test_parameters_serialise_with_their_hash_inputs_only():
-    p = load_params()
+    p = load_params("xhand_franka")
     data = yaml.safe_load(p.to_yaml())
     assert data["version"] == 1 and data["name"] == "xhand_franka"
     assert "hash" not in data

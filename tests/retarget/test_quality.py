@@ -17,7 +17,8 @@ from levr_log.log import LogFile, topics
 from levr_log.retarget import RetargetPipeline, load_params, retarget_session
 from levr_log.retarget.calibrate import calibrate, robot_finger_lengths
 from levr_log.retarget.ee.hand.kinematics import HandKinematics
-from levr_log.retarget.ee.hand.quality import OneEuro, RateLimiter, close_pinches
+from levr_log.retarget.ee.hand.quality import OneEuro, close_pinches
+from levr_log.retarget.limiter import RateLimiter
 from levr_log.retarget.metrics import MetricsAccumulator
 from tests.fixtures.operators import CALIBRATION_WINDOW_S, write_session
 
@@ -126,7 +127,7 @@ def test_close_pinches_closes_the_pair_and_leaves_the_other_fingers():
 
 
 def test_old_parameter_sets_are_untouched_by_the_new_keys():
-    for name in ("xhand_franka", "xhand_franka_smooth", "default", "so101"):
+    for name in ("xhand_franka", "xhand_franka_smooth"):
         text = load_params(name).to_yaml()
         assert not any(k in text for k in ("finger_scales", "pinch_closure", "one_euro", "within_limits"))
     v2 = load_params("xhand_franka_v2")

@@ -6,4 +6,5 @@ description: levr's defaults (the paper's arm mapping and DexPilot tuning, landm
 hand:
   scale: 1.0                   # the human hand as tracked; the robot hand's size is the embodiment's hand_scale
 arm:
-  max_joint_step_rad: 0.15     # GeoFIK: no branch flips while tracking (levr_log/retarget/params.py)
+  max_joint_step_rad: 0.05     # GeoFIK: a candidate further than this from the previous joints is not one
+  within_limits: true          # arm targets within the embodiment's velocity and acceleration limits

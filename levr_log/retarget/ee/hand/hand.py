@@ -27,7 +27,8 @@ from levr_log.embodiment import Robot
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget.ee.hand.dexpilot import DexPilotSolver, VectorSet
 from levr_log.retarget.ee.hand.kinematics import HandKinematics
-from levr_log.retarget.ee.hand.quality import OneEuro, RateLimiter, close_pinches, scale_fingers
+from levr_log.retarget.ee.hand.quality import OneEuro, close_pinches, scale_fingers
+from levr_log.retarget.limiter import RateLimiter
 from levr_log.retarget.params import HandParams, ParamsError
 
 # MediaPipe indices of the wrist and the fingertips (thumb, index, middle, ring, little).

@@ -61,6 +61,7 @@ class _Best:
     error: tuple[float, float] = (0.0, 0.0)  # FK (position m, orientation rad) error at E
     any_analytic: bool = False  # GeoFIK found solutions, but joint limits removed them all
     fk_mismatch: bool = False  # ... and some passed the limits but missed the pose
+    far_branch: bool = False  # ... and some reached it, but only beyond the step budget from q_prev
     evaluations: int = 0
 
 
@@ -90,6 +91,8 @@ class GeofikIK:
         self._q7_lo, self._q7_hi = float(self.Q_MIN[6]), float(self.Q_MAX[6])
         self._q7: float | None = None  # the previous solution's q7: the warm search starts there
         self._numeric = None  # the continuous fallback across GeoFIK's singular seams (max_joint_step_rad)
+        self._budget: float | None = None  # the step budget of the solve in progress (rad per joint)
+        self._missed = 0  # solves since the last solution: the budget grows with the time held
 
     # -- kinematics --------------------------------------------------------------------------------
     def fk_tool(self, q_arm: np.ndarray) -> np.ndarray:
@@ -120,6 +123,10 @@ class GeofikIK:
             err = self._fk_error(q, t)
             if err is None:
                 best.fk_mismatch = True
+                continue
+            budget = self._budget
+            if budget is not None and max(abs(v - a) for v, a in zip(q, q_prev, strict=True)) > budget:
+                best.far_branch = True  # another branch: not a candidate while the arm is continuous
                 continue
             # GeoFIK's Jacobian is 7 rows of (ω, v): det(JᵀJ) is det(J Jᵀ) of the usual 6×7 form.
             J = np.array(geofikpy.J_from_q(q, "E"))
@@ -207,23 +214,30 @@ class GeofikIK:
 
     # -- solve -------------------------------------------------------------------------------------
     def solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, cold: bool) -> ArmSolution:
-        """Joint targets reaching the tool pose; `cold` forces the grid (no previous q7)."""
+        """Joint targets reaching the tool pose; `cold` forces the grid (no previous q7).
+
+        With `max_joint_step_rad` set the arm stays on its branch: a candidate further than the step
+        budget from `q_prev` (the budget per frame, times the frames since the last solution) is not
+        a candidate, cold searches included. Where GeoFIK's parametrisation is singular (q2 ≈ 0, q6 ≈ 0:
+        the closed form jumps while the arm need not) the numerical IK continues from `q_prev`; where
+        the pose really is only on another branch the step holds with HOLD_BRANCH_SEAM."""
+        cap = self.p.max_joint_step_rad
+        self._budget = None if cap is None else cap * (self._missed + 1)
         sol = self._solve(T_base_tool, q_prev, None if cold else self._q7)
+        if sol.q is None and cap is not None and sol.hold == pb.HOLD_BRANCH_SEAM:
+            sol = self._continue(T_base_tool, q_prev, self._budget) or sol
         self._q7 = sol.q7 if sol.q is not None else None  # after a failure the next frame searches it all
+        self._missed = 0 if sol.q is not None else self._missed + 1
         return sol
 
     def _solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, q7_prev: float | None) -> ArmSolution:
         T_E = T_base_tool @ self.T_tool_E
         t = _Target(T_E, T_E @ self._T_E_flange)
         best, grid = self._search(t, list(map(float, q_prev)), q7_prev)
-        cap = self.p.max_joint_step_rad
-        if cap is not None and q7_prev is not None and best.q is not None and \
-                max(abs(v - a) for v, a in zip(best.q, q_prev, strict=True)) > cap:
-            smooth = self._continue(T_base_tool, q_prev, cap)
-            if smooth is not None:
-                return smooth
         if best.q is None:
-            if best.fk_mismatch:
+            if best.far_branch:
+                reason = pb.HOLD_BRANCH_SEAM
+            elif best.fk_mismatch:
                 reason = pb.HOLD_FK_MISMATCH
             else:
                 reason = pb.HOLD_JOINT_LIMITS if best.any_analytic else pb.HOLD_NO_IK_SOLUTION
@@ -237,16 +251,16 @@ class GeofikIK:
         return ArmSolution(q, pb.HOLD_NONE, best.q7, best.branch, best.manipulability, best.score, dp,
                            best.error[1], hits, grid, best.evaluations)
 
-    def _continue(self, T_base_tool: np.ndarray, q_prev: np.ndarray, cap: float) -> ArmSolution | None:
-        """The arm crossed one of GeoFIK's singular seams (at q2 ≈ 0 the j1/j3 split is free, and the
-        best analytic candidate is on the other side, radians away): follow the pose with the
-        numerical IK from the previous joints instead, if that reaches it within the step."""
+    def _continue(self, T_base_tool: np.ndarray, q_prev: np.ndarray, budget: float) -> ArmSolution | None:
+        """Follow the pose with the numerical IK from the previous joints, if that reaches it within
+        the step budget: across GeoFIK's singular seams (at q2 ≈ 0 the j1/j3 split is free, and every
+        analytic candidate is on the other side, radians away) the arm itself moves continuously."""
         if self._numeric is None:
             from levr_log.retarget.ik.numeric import NumericIK
 
             self._numeric = NumericIK(self.robot, self.p)
         s = self._numeric.solve(T_base_tool, q_prev, False)
-        if s.q is None or float(np.abs(s.q - q_prev).max()) > cap:
+        if s.q is None or float(np.abs(s.q - q_prev).max()) > budget:
             return None
         return ArmSolution(s.q, pb.HOLD_NONE, float(s.q[6]), -1, s.manipulability, 0.0, s.position_error_m,
                            s.orientation_error_rad, s.limit_hits, False, s.evaluations)

@@ -1,0 +1,45 @@
+"""Joint targets a robot can follow: velocity and acceleration within its limits, frame to frame.
+
+Used on the hand's targets (`hand.within_limits`) and on the arm's (`arm.within_limits`); pure numpy,
+in the frames' own (log) time, so offline retargeting gives the same bytes as live.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class RateLimiter:
+    """Joint targets whose velocity and acceleration stay within v_max and a_max (per joint), frame
+    to frame: the velocity is what it would need to reach the input, clipped to v_max and to a_max·dt
+    from the previous frame's velocity, and to what still lets the joint stop at the input without
+    exceeding a_max (so it does not overshoot)."""
+
+    def __init__(self, v_max: np.ndarray, a_max: np.ndarray) -> None:
+        self.v_max, self.a_max = np.asarray(v_max, float), np.asarray(a_max, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._q: np.ndarray | None = None
+        self._v = None
+        self._t = 0.0
+
+    def __call__(self, q_in: np.ndarray, t_s: float) -> np.ndarray:
+        if self._q is None or t_s <= self._t:
+            if self._q is None:
+                self._q, self._v = q_in.copy(), np.zeros_like(q_in)
+            self._t = max(t_s, self._t)
+            return self._q.copy()
+        dt = t_s - self._t
+        err = q_in - self._q
+        # The fastest approach that can still brake to rest at the input: after this step's v·dt the
+        # remaining distance must cover the braking distance v²/2a (solved for v; exact landing
+        # when |err| is small, where it tends to |err|/dt).
+        a_dt = self.a_max * dt
+        v_stop = a_dt * (np.sqrt(1.0 + 2.0 * np.abs(err) / (a_dt * dt)) - 1.0)
+        cap = np.minimum(self.v_max, v_stop)
+        v = np.clip(np.clip(err / dt, -cap, cap), self._v - a_dt, self._v + a_dt)
+        self._q = self._q + v * dt
+        self._v = v
+        self._t = t_s
+        return self._q.copy()
