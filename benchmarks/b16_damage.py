@@ -16,6 +16,7 @@ start-ups; a sample also runs as real `python -m levr_log.cli` processes. Per co
     python benchmarks/b16_damage.py            # 10 000 per cheap reader, 500 each through retarget/export
     python benchmarks/b16_damage.py --quick    # 40 and 4 (make bench)
     python benchmarks/b16_damage.py --files 2000 --heavy 100 --seed 7 --commands info,recover
+    python benchmarks/b16_damage.py --commands recover --files 8213 --skip 1787   # go on after a stopped run
 """
 
 from __future__ import annotations
@@ -227,7 +228,7 @@ class Tally:
     walls: list = field(default_factory=list)
 
 
-def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Path) -> tuple[Tally, dict]:
+def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Path, skip: int = 0) -> tuple[Tally, dict]:
     rng = random.Random(f"{seed}:{command}")
     data = {t: inputs[t].read_bytes() for t in targets_for(command)}
     lays: dict[str, Layout] = {t: layout(data[t], chunk_map(inputs[t])) for t in data}
@@ -251,9 +252,11 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
     tally = Tally()
     candidates: list = []
     ext = {"session": ".mcap", "cameras": ".cameras.mcap", "hands": ".mcap"}
-    for i in range(n):
+    for i in range(skip + n):
         t = targets_for(command)[i % len(targets_for(command))]
         d = damage(data[t], lays[t], rng, other[t])
+        if i < skip:  # drawn, not run: the seed's sequence goes on where a stopped run ended
+            continue
         damaged = run_dir / f"damaged{ext[t]}"
         damaged.write_bytes(d.data)
         argv = argv_for(command, t, damaged, inputs, run_dir)
@@ -284,7 +287,7 @@ def campaign(command: str, n: int, seed: int, inputs: dict[str, Path], work: Pat
                 tally.recover_short.append(f"{t} {d.kind} ({d.note}): kept {kept} of {intact}")
         if (i + 1) % 500 == 0 or STOP:
             kept = f", kept {tally.kept} of {tally.intact}" if command == "recover" else ""
-            print(f"  {command}: {i + 1}/{n} {dict(tally.counts)}{kept}", file=sys.stderr, flush=True)
+            print(f"  {command}: {i + 1}/{skip + n} {dict(tally.counts)}{kept}", file=sys.stderr, flush=True)
         if STOP:  # SIGTERM: report what was tried so far, as a row like any other
             break
     # A candidate hangs only if it is still over 3x the undamaged input, timed just before it, three times
@@ -333,6 +336,8 @@ def main() -> None:
     ap.add_argument("--files", type=int, default=None, help="damaged files per info/recover/catalog (default 10 000)")
     ap.add_argument("--heavy", type=int, default=None, help="damaged files per retarget/export (default 500)")
     ap.add_argument("--seed", type=int, default=16)
+    ap.add_argument("--skip", type=int, default=0,
+                    help="continue a stopped run: draw and skip the seed's first N damaged files per command")
     ap.add_argument("--commands", default=",".join(CHEAP + HEAVY))
     ap.add_argument("--work", type=Path, default=None, help="keep inputs and the last damaged files here")
     ap.add_argument("--cli-sample", type=int, default=None, help="damaged files also run as real processes (default 50)")
@@ -362,7 +367,7 @@ def main() -> None:
         for command in args.commands.split(","):
             t0 = time.monotonic()
             n = heavy if command in HEAVY else files
-            tally, base = campaign(command, n, args.seed, inputs, work)
+            tally, base = campaign(command, n, args.seed, inputs, work, args.skip)
             bad = tally.counts["crash"] + tally.counts["hang"]
             failed |= bad > 0
             row = dict(command=command, files=sum(tally.counts.values()), **{k: tally.counts.get(k, 0) for k in ("ok", "refused", "crash", "hang")},

@@ -7,8 +7,8 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 | camera images | `/camera/<name>/image` | nearest frame (acquisition time) | \\|Δt\\| ≤ 0.6·T (20 ms); an isolated missed frame (≤ 5 % of ticks, never two in a row) shows its neighbour, ≤ 1.5·T away, counted as `filled` | refuse |
 | arm state: q, dq, effort, O_T_EE | `/robot/arm/joint_state` (1 kHz) | latest at or before the tick | age ≤ 10 ms | refuse |
 | hand state: q, effort | `/robot/hand/joint_state` (100 Hz) | linear interpolation between the bracketing samples | bracket ≤ 50 ms | refuse |
-| action (default) | `/retarget/arm` + `/retarget/hand` | latest at or before the tick: the target in force | age ≤ 250 ms | refuse |
-| action (`--actions commands`) | `/robot/arm/command` + `/robot/hand/command` | latest at or before the tick | age ≤ 250 ms | refuse |
+| action (default) | `/retarget/arm` + `/retarget/hand` | the path through the targets at the tick (linear between the bracketing targets; after the last, held) | latest target's age ≤ 250 ms | refuse |
+| action (`--actions commands`) | `/robot/arm/command` + `/robot/hand/command` | the same | the same | refuse |
 | operator wrist + landmarks (levr preset) | `/vr/<side>_hand` | latest at or before the tick | age ≤ 100 ms | `tracking_valid = 0`, last value held |
 
 The grid starts at the first frame of the first camera (by name) at which every source can be
@@ -308,9 +308,14 @@ def _sample_joints(values, group, series: JointSeries, ticks, clock, rules, chec
 
 def _sample_action(values, key, series: JointSeries, ticks, clock, check, sources) -> None:
     src = _source(sources, key.replace("action.", "") + " action")
-    sm = align.latest_before(clock(series.t_ns), ticks, src.tol_ns)
+    t = clock(series.t_ns)
+    sm = align.latest_before(t, ticks, src.tol_ns)
     check(src, sm)
-    values[key] = series.position[np.clip(sm.index, 0, None)]
+    # The path the targets describe, at the tick: levr's robot server follows a stream of targets it
+    # can follow as that path (levr_log/robot/bridge.py), so this is where the command is at the tick.
+    # Between two targets within the age rule, interpolated; after the last one, held.
+    path, between = align.interpolate(t, series.position, ticks, src.tol_ns)
+    values[key] = np.where(between.ok[:, None], path, series.position[np.clip(sm.index, 0, None)])
 
 
 def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, clock, rules: Rules, reports, first_s: float,
