@@ -37,15 +37,20 @@ def info(
     Example: levr info session.mcap session.retarget.mcap --json
     """
     from levr_log.log.info import file_info
+    from levr_log.retarget.jumps import session_jumps
     from levr_log.ui import print_file_info
 
     damaged = []
     for f in files:
         i = file_info(f)
+        # Arm targets a robot cannot follow are a fact about the data, said where a lab looks first.
+        jumps = session_jumps(f) if not i.damage else None
         if as_json:
-            print(json.dumps(i.as_dict(), sort_keys=True))
+            print(json.dumps({**i.as_dict(), **({"arm_actions": jumps} if jumps else {})}, sort_keys=True))
         else:
             print_file_info(i)
+            if jumps:
+                print(f"  arm actions: {jumps}")
         if i.damage:
             damaged.append(i.damage_sentence)
     if damaged:  # what could be read is printed above; the exit says the file is not whole
@@ -445,7 +450,7 @@ def retarget(
     """
     from levr_log.embodiment import load_embodiment
     from levr_log.retarget import load_params, retarget_many
-    from levr_log.retarget.report import compare_table, paths_line, summary_table
+    from levr_log.retarget.report import compare_table, jump_lines, paths_line, summary_table
     from levr_log.retarget.session import plan
     from levr_log.ui import console, progress
 
@@ -462,6 +467,8 @@ def retarget(
                                     [r for r in results if r.params_hash == sets[1].hash]))
     else:
         console.print(summary_table(results))
+    for line in jump_lines(results):
+        console.print(line, style="yellow", markup=False, highlight=False)
     console.print(paths_line(results))
 
 

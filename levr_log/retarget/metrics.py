@@ -18,7 +18,9 @@ Definitions:
 - over the velocity limit: the fraction of frames in which some hand joint's commanded velocity
   (finite difference) exceeds its limit (the embodiment's), when the limits are known;
 - jitter: RMS of the hand targets' second difference per frame (rad) — the high-frequency part
-  a robot would have to follow.
+  a robot would have to follow;
+- arm jumps: frames whose step from the previous one moves some arm joint faster than its velocity
+  limit allows (×1.1; levr_log/retarget/jumps.py), and the largest single-joint step (rad).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from levr_log.log.pb import levr_pb2 as pb
+from levr_log.retarget.jumps import find_jumps
 
 HOLD_NAMES = {v: k.removeprefix("HOLD_").lower() for k, v in pb.HoldReason.items() if v}
 
@@ -63,6 +66,8 @@ class SessionMetrics:
     pinch_closure_mm_p95: float = 0.0
     hand_over_velocity_limit_frac: float = 0.0
     hand_jitter_rad: float = 0.0
+    arm_jump_frames: int = 0
+    arm_step_rad_max: float = 0.0
     # Timing is measured, not derived from the file: None when unknown (e.g. read back).
     ms_per_frame: float | None = None
 
@@ -92,8 +97,9 @@ class SessionMetrics:
 class MetricsAccumulator:
     """Feed every (/retarget/arm, /retarget/hand) pair in order; `finish()` gives the summary."""
 
-    def __init__(self, hand_v_max: np.ndarray | None = None) -> None:
+    def __init__(self, hand_v_max: np.ndarray | None = None, arm_v_max: np.ndarray | None = None) -> None:
         self._v_max = None if hand_v_max is None else np.asarray(hand_v_max, dtype=float)
+        self._arm_v_max = None if arm_v_max is None else np.asarray(arm_v_max, dtype=float)
         self._closure: list[float] = []
         self._t: list[int] = []
         self._q_arm: list[list[float]] = []
@@ -151,7 +157,11 @@ class MetricsAccumulator:
             pinch = np.abs(np.array(self._pinch, dtype=float))
             m.pinch_error_mm_mean = float(pinch.mean())
             m.pinch_error_mm_p95 = float(np.percentile(pinch, 95))
-        (m.arm_velocity_peak, m.arm_acceleration_peak, m.arm_jerk_peak) = _peaks(t, np.array(self._q_arm))
+        q_arm = np.array(self._q_arm)
+        (m.arm_velocity_peak, m.arm_acceleration_peak, m.arm_jerk_peak) = _peaks(t, q_arm)
+        if self._arm_v_max is not None and q_arm.ndim == 2 and q_arm.shape[1] == self._arm_v_max.size:
+            j = find_jumps(np.array(self._t, dtype=np.int64), q_arm, self._arm_v_max)
+            m.arm_jump_frames, m.arm_step_rad_max = j.frames, j.max_step_rad
         q_hand = np.array(self._q_hand)
         (m.hand_velocity_peak, m.hand_acceleration_peak, m.hand_jerk_peak) = _peaks(t, q_hand)
         if self._closure:

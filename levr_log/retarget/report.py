@@ -31,6 +31,8 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("q7 grid searches", "grid_searches", "{:d}", "low"),
     ("workspace-clamped frames", "clamped_frames", "{:d}", "low"),
     ("manipulability mean", "manipulability_mean", "{:.4f}", "high"),
+    ("arm jumps over the velocity limit (frames)", "arm_jump_frames", "{:d}", "low"),
+    ("largest arm step (rad)", "arm_step_rad_max", "{:.3f}", "low"),
     ("arm velocity peak (rad/s)", "arm_velocity_peak", "{:.3f}", "low"),
     ("arm acceleration peak (rad/s²)", "arm_acceleration_peak", "{:.2f}", "low"),
     ("arm jerk peak (rad/s³)", "arm_jerk_peak", "{:.1f}", "low"),
@@ -96,3 +98,11 @@ def compare_table(a: Sequence[RetargetResult], b: Sequence[RetargetResult]) -> T
 
 def paths_line(results: Sequence[RetargetResult]) -> str:
     return "wrote " + ", ".join(str(r.output) for r in results)
+
+
+def jump_lines(results: Sequence[RetargetResult]) -> list[str]:
+    """A warning per output whose arm targets a robot cannot follow (levr_log/retarget/jumps.py)."""
+    return [f"warning: {r.output.name} ({r.params_name}): {r.metrics.arm_jump_frames} of {r.metrics.frames} arm "
+            f"frames jump over the velocity limit (largest step {r.metrics.arm_step_rad_max:.3f} rad); "
+            f"`levr report` shows when (levr's default sets keep the arm within its limits: `arm.within_limits`)"
+            for r in results if r.metrics.arm_jump_frames]

@@ -155,7 +155,7 @@ def retarget_session(source: str | os.PathLike[str], params: RetargetParams, out
         EMBODIMENT_METADATA: emb_meta,
     }
     pipeline = RetargetPipeline(params, robot)
-    acc = MetricsAccumulator(robot.ee_limits.v_max)
+    acc = MetricsAccumulator(robot.ee_limits.v_max, robot.arm_limits.v_max)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")  # per process: a retried task never shares it
     try:
         attachments = {PARAMS_ATTACHMENT: params.to_yaml().encode(), **emb_files}
@@ -222,10 +222,11 @@ def read_derived(path: str | os.PathLike[str]) -> tuple[dict[str, str], SessionM
         for m in f.messages([topics.RETARGET_ARM, topics.RETARGET_HAND]):
             (arm if m.topic == topics.RETARGET_ARM else hand)[m.msg.source_log_time_ns] = m.msg
     try:
-        v_max = session_embodiment(path).ee_limits.v_max
+        robot = session_embodiment(path)
+        v_max, arm_v_max = robot.ee_limits.v_max, robot.arm_limits.v_max
     except UserError:
-        v_max = None  # a derived file whose embodiment cannot be rebuilt: no velocity-limit figure
-    acc = MetricsAccumulator(v_max)
+        v_max = arm_v_max = None  # a derived file whose embodiment cannot be rebuilt: no velocity-limit figures
+    acc = MetricsAccumulator(v_max, arm_v_max)
     for t in sorted(arm.keys() & hand.keys()):
         acc.add(arm[t], hand[t])
     return meta, acc.finish()

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from levr_log.log.pb import levr_pb2 as pb
+from levr_log.retarget.jumps import Jumps, find_jumps
 from levr_log.viz.data import STAGES, SessionData, joint_limits
 from levr_log.viz.timeseries import gaps, intervals_ms, missing_frames, nominal_period_ns
 
@@ -70,6 +71,8 @@ class RetargetStats:
     holds: dict[str, int]
     metrics: dict[str, tuple[float, float]]  # name → (median, p95)
     branch_switches: int | None = None
+    jumps: Jumps | None = None  # arm steps over the velocity limit (None: not an arm, or no limits known)
+    jump_text: str = ""  # ... as a sentence: how many, how far, when (session time)
 
     @property
     def hold_frac(self) -> float:
@@ -228,7 +231,12 @@ def session_metrics(d: SessionData) -> SessionMetrics:
         if branch == "arm" and np.any(r.metrics.get("branch", np.zeros(0)) != 0):
             b = r.metrics["branch"]
             switches = int(np.count_nonzero(np.diff(b) != 0))
-        m.retarget.append(RetargetStats(label, int(r.t_ns.size), holds, stats, switches))
+        jumps = None
+        if branch == "arm" and d.robot is not None and r.position.ndim == 2 \
+                and r.position.shape[1] == d.robot.arm_dof and np.isfinite(r.position).all():
+            jumps = find_jumps(r.t_ns, r.position, d.robot.arm_limits.v_max)
+        text = jumps.sentence(r.names, d.start_ns) if jumps is not None else ""
+        m.retarget.append(RetargetStats(label, int(r.t_ns.size), holds, stats, switches, jumps, text))
     for e in d.events:
         m.events[e.kind] = m.events.get(e.kind, 0) + 1
         if e.kind in ("SUCCESS", "FAILURE"):
@@ -262,6 +270,10 @@ def _checks(m: SessionMetrics) -> list[Check]:
                          _grade(frac, *STATE_MISSING_FRAC, higher_is_better=False),
                          f"≤ {100 * STATE_MISSING_FRAC[0]:g} % ok, ≤ {100 * STATE_MISSING_FRAC[1]:g} % check"))
     for r in m.retarget:
+        if r.jumps is not None:
+            out.append(Check(f"retarget {r.label} jumps", r.jump_text,
+                             "warn" if r.jumps.frames else "ok",
+                             "no arm step faster than the joint's velocity limit (×1.1) allows: an action the robot can follow"))
         out.append(Check(f"retarget {r.label} holds", f"{sum(r.holds.values())} of {r.frames} ({100 * r.hold_frac:.1f} %)",
                          _grade(r.hold_frac, *HOLD_FRAC, higher_is_better=False),
                          f"≤ {100 * HOLD_FRAC[0]:g} % ok, ≤ {100 * HOLD_FRAC[1]:g} % check"))

@@ -14,12 +14,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from levr_log.retarget.jumps import find_jumps
 from levr_log.viz.data import SessionData
 from levr_log.viz.metrics import LIMIT_MARGIN_FRAC, SessionMetrics
 
 DPI = 100
 THUMB_WIDTH_PX = 160
 _HOLD_COLOR = "#d62728"
+_JUMP_COLOR = "#9467bd"
 
 
 def _figure(w_in: float, h_in: float) -> Figure:
@@ -132,6 +134,8 @@ _RETARGET_PANELS = (
 
 
 def retarget(d: SessionData) -> bytes:
+    """Per-frame diagnostics of each retargeting run; holds shaded red, arm jumps (steps over the
+    velocity limit, levr_log/retarget/jumps.py) as purple lines."""
     panels = []
     for branch, key, title in _RETARGET_PANELS:
         series = [r for r in d.retarget if (branch == "any" or r.topic.endswith(branch))
@@ -150,6 +154,11 @@ def retarget(d: SessionData) -> bytes:
                 ax.plot(t[held], r.hold[held], "|", ms=8, color=f"C{i}", label=f"{label} ({int(held.sum())})")
             else:
                 ax.plot(t, r.metrics[key], lw=0.9, color=f"C{i}", label=label)
+            if r.topic.endswith("arm") and d.robot is not None and r.position.ndim == 2 \
+                    and r.position.shape[1] == d.robot.arm_dof:
+                jumps = find_jumps(r.t_ns, r.position, d.robot.arm_limits.v_max)
+                for jump_t in _rel_s(jumps.times_ns, d.start_ns)[:500]:  # actions the arm cannot follow
+                    ax.axvline(jump_t, color=_JUMP_COLOR, alpha=0.5, lw=1)
             for hold_t in t[r.hold != 0][:2000]:
                 if key != "hold":
                     ax.axvline(hold_t, color=_HOLD_COLOR, alpha=0.08, lw=1)
