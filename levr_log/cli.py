@@ -487,14 +487,22 @@ def render(
     bytes). Export, view and report read it like any derived file.
 
     Example: levr render session.mcap
+    Example: levr render demos/*.mcap   (again: the cameras files already there are skipped)
     Example: levr render session.mcap --camera top=overhead@640x480:15 --camera side=look:1.3,0.9,0.9>0.45,0,0.1/50
     """
-    from levr_log.render.session import plan, render_many
+    from levr_log.render.session import plan, render_many, split_derived
     from levr_log.render.views import parse_views
     from levr_log.ui import console, progress
 
     views = parse_views(camera) if camera else None
-    jobs, total = plan(_chosen(sessions, catalog, where), views, out)
+    chosen, derived = split_derived(_chosen(sessions, catalog, where))
+    if derived and not chosen:
+        raise UserError(f"only derived files were given ({', '.join(p.name for p in derived)}); "
+                        "render the sessions they were made from")
+    if derived:
+        console.print(f"skipping {len(derived)} derived file(s) among the inputs (e.g. {derived[0].name}): "
+                      "outputs, not sessions", soft_wrap=True)
+    jobs, total = plan(chosen, views, out)
     with progress() as bar, _engine(ray, workers) as eng:
         task = bar.add_task("rendering", total=total)
         results = render_many(jobs, progress=lambda n: bar.advance(task, n), engine=eng)

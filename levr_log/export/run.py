@@ -22,6 +22,7 @@ anything is written — then write shards, merge, record provenance, validate, p
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -44,7 +45,7 @@ from levr_log.export.streams import ACTION_SOURCES, derived_kind, derived_source
 from levr_log.export.workers import EngineWorkers, Workers
 from levr_log.export.writer import CameraSource, Encoding, ShardJob, quiet_codecs
 from levr_log.log import LogFile, graceful_signals, topics
-from levr_log.log.metadata import RENDER_METADATA, file_sha256
+from levr_log.log.metadata import DERIVED_METADATA, RENDER_METADATA, file_sha256
 
 INCOMPLETE_NOTE = """This directory is an INCOMPLETE levr export, not a dataset.
 Finish it by running the same `levr export` command again with --resume;
@@ -139,6 +140,7 @@ def export(req: ExportRequest, reporter: Reporter | None = None) -> ExportResult
     """Run a whole export (see the module docstring); raises UserError subclasses on bad input."""
     rep = reporter or Reporter()
     t0, c0 = time.perf_counter(), _cpu_s()
+    req = _sort_inputs(req)
     _check_request(req)
     params = params_identity(req.params) if req.params is not None else None  # a bad file says so now
     rules = req.rules or Rules(fps=req.fps)
@@ -316,6 +318,31 @@ def _common_schema(scans: list[SessionScan]) -> tuple[dict[str, CameraSource], t
                 "one dataset needs one camera set"
             )
     return first.cameras, tuple(sorted({side for s in scans for side in s.sides}))
+
+
+def _sort_inputs(req: ExportRequest) -> ExportRequest:
+    """Derived files given among the sessions (`levr export demos/*.mcap` after `levr render demos/*.mcap`
+    matches the cameras files too) join the sessions they were made from, as --cameras / --retargeted."""
+    sessions, cams, retargeted = [], [], []
+    for path in map(Path, req.sessions):
+        if not path.is_file():
+            sessions.append(path)  # _check_request says what is wrong with it
+            continue
+        with LogFile(path) as lf:
+            derived = DERIVED_METADATA in lf.metadata()
+        if not derived:
+            sessions.append(path)
+        elif derived_kind(path) == "cameras":
+            cams.append(path)
+        else:
+            retargeted.append(path)
+    if not cams and not retargeted:
+        return req
+    if not sessions:
+        raise UserError(f"only derived files were given ({', '.join(p.name for p in cams + retargeted)}); "
+                        "export needs the sessions they were made from")
+    return dataclasses.replace(req, sessions=tuple(sessions), cameras=(*req.cameras, *cams),
+                               retargeted=(*req.retargeted, *retargeted))
 
 
 def _cams(c: dict[str, tuple[int, int]]) -> str:

@@ -252,6 +252,20 @@ class Job:
     frames: int = 0  # expected frames (the progress units)
 
 
+def split_derived(paths: Sequence[str | os.PathLike[str]]) -> tuple[list[Path], list[Path]]:
+    """(sessions, derived files) of the inputs: `levr render demos/*.mcap` run a second time matches the
+    cameras files the first run wrote, which are outputs, not sessions to draw."""
+    sessions, derived = [], []
+    for p in map(Path, paths):
+        if p.is_file():
+            with LogFile(p) as lf:
+                if DERIVED_METADATA in lf.metadata():
+                    derived.append(p)
+                    continue
+        sessions.append(p)
+    return sessions, derived
+
+
 def plan(sessions: Sequence[str | os.PathLike[str]], views: Sequence[View] | None = None,
          out_dir: str | os.PathLike[str] | None = None) -> tuple[list[Job], int]:
     """Jobs for every session, all checked before anything is drawn; and the expected frame count."""

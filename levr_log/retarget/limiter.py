@@ -43,3 +43,49 @@ class RateLimiter:
         self._v = v
         self._t = t_s
         return self._q.copy()
+
+
+class TrajectoryLimiter:
+    """Joint targets within the velocity, acceleration and jerk limits, the joints synchronised: at
+    each frame, Ruckig's time-optimal trajectory from the current state to rest at the input, sampled
+    the frame's time later — what the reference robot server's 1 kHz Ruckig does with the same
+    targets, evaluated at the frames. Joint by joint rate limits (RateLimiter) let a saturated
+    shoulder lag while the wrist goes on, so the tool leaves the operator's path; and a path without
+    a jerk limit shakes a grasped cube loose (both measured on `levr collect` seed 1003)."""
+
+    def __init__(self, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray) -> None:
+        from ruckig import InputParameter, Ruckig, Trajectory
+
+        n = len(v_max)
+        self._otg, self._inp, self._traj = Ruckig(n), InputParameter(n), Trajectory(n)
+        self._inp.max_velocity = np.asarray(v_max, float).tolist()
+        self._inp.max_acceleration = np.asarray(a_max, float).tolist()
+        self._inp.max_jerk = np.asarray(j_max, float).tolist()
+        self._inp.target_velocity = [0.0] * n
+        self._inp.target_acceleration = [0.0] * n
+        self.reset()
+
+    def reset(self) -> None:
+        self._q: np.ndarray | None = None
+        self._t = 0.0
+
+    def __call__(self, q_in: np.ndarray, t_s: float) -> np.ndarray:
+        from ruckig import Result
+
+        if self._q is None or t_s <= self._t:
+            if self._q is None:
+                self._q = np.array(q_in, float)
+                self._inp.current_position = self._q.tolist()
+                self._inp.current_velocity = [0.0] * len(self._q)
+                self._inp.current_acceleration = [0.0] * len(self._q)
+            self._t = max(t_s, self._t)
+            return self._q.copy()
+        dt = t_s - self._t
+        self._t = t_s
+        self._inp.target_position = np.asarray(q_in, float).tolist()
+        if self._otg.calculate(self._inp, self._traj) not in (Result.Working, Result.Finished):
+            return self._q.copy()  # cannot happen from a state the last trajectory reached; hold if it does
+        p, v, a = self._traj.at_time(min(dt, self._traj.duration))
+        self._inp.current_position, self._inp.current_velocity, self._inp.current_acceleration = p, v, a
+        self._q = np.array(p)
+        return self._q.copy()

@@ -96,8 +96,9 @@ class ArmParams(_Strict):
     # in a 2 mm step (0.3–1.4 rad jumps measured on joint-space paths). None: off, as recorded.
     max_joint_step_rad: Annotated[float, Field(gt=0, le=3)] | None = None
     numeric: NumericIKParams = NumericIKParams()
-    # Rate-limit the commanded joints to the arm's velocity and acceleration limits (the embodiment's),
-    # in the frames' time: what a dataset's `action` holds is then a path the arm can follow.
+    # Keep the commanded joints within the arm's velocity, acceleration and jerk limits (the
+    # embodiment's), synchronised, in the frames' time (levr_log/retarget/limiter.py): what a
+    # dataset's `action` holds is then a path the arm can follow.
     within_limits: bool | None = Field(None, json_schema_extra=config.OMIT_NONE)
 
     @model_validator(mode="after")

@@ -29,7 +29,7 @@ from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget.ee import HandOutput, make_branch
 from levr_log.retarget.frames import Anchor, intent_target, matrix_to_quat, pose_matrix, quat_to_matrix
 from levr_log.retarget.ik import ArmSolution, make_ik
-from levr_log.retarget.limiter import RateLimiter
+from levr_log.retarget.limiter import TrajectoryLimiter
 from levr_log.retarget.params import RetargetParams
 
 _EV = pb.SessionEvent
@@ -53,7 +53,7 @@ class RetargetPipeline:
         self._arm_names = list(self.robot.arm_joints)
         self._ee_names = list(self.robot.ee_joints)
         lim = self.robot.arm_limits
-        self._limiter = RateLimiter(lim.v_max, lim.a_max) if params.arm.within_limits else None
+        self._limiter = TrajectoryLimiter(lim.v_max, lim.a_max, lim.j_max) if params.arm.within_limits else None
         self.counters: Counter[str] = Counter()
         self.reset()
 
