@@ -176,7 +176,7 @@ def _live(out: Path, session: Path, seconds: float, children: _Children) -> None
     children.stop_all()
 
 
-def run_demo(out: Path, seconds: float = 13.3) -> list[Artefact]:
+def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
     """Run the chain; returns the artefacts (each checked to exist)."""
     from levr_log.ui import console
 

@@ -184,17 +184,14 @@ def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int
         Keyframe(0.5, (0.0, 0.0, 0.0), 0.0, re),
         Keyframe(2.5, (gx, gy, gz + 0.08), 0.0, op, pro),  # over the cube, palm turning down, hand opening
         Keyframe(3.7, (gx, gy, gz), 0.0, op, pro),  # down around it
-        # ... and waits there, as an operator watching the robot does, until an arm that keeps its
-        # limits has come down too (it trails a quick operator by up to ~0.5 s on the way)
-        Keyframe(4.5, (gx, gy, gz), 0.0, op, pro),
-        Keyframe(5.5, (gx, gy, gz), 0.0, gr, pro),  # close the grasp
-        Keyframe(6.5, (gx, gy, gz + 0.15), 0.0, gr, pro),  # lift
-        Keyframe(7.3, (gx, gy, gz + 0.15), 0.0, gr, pro),
-        Keyframe(9.3, (bx, by, bz), 0.0, gr, pro),  # carry over the bin
-        Keyframe(10.1, (bx, by, bz), 0.0, gr, pro),
-        Keyframe(10.9, (bx, by, bz), 0.0, op, pro),  # release
-        Keyframe(12.6, (0.0, 0.0, 0.0), 0.0, re),  # back home
-        Keyframe(13.3, (0.0, 0.0, 0.0), 0.0, re),
+        Keyframe(4.7, (gx, gy, gz), 0.0, gr, pro),  # close the grasp
+        Keyframe(5.7, (gx, gy, gz + 0.15), 0.0, gr, pro),  # lift
+        Keyframe(6.5, (gx, gy, gz + 0.15), 0.0, gr, pro),
+        Keyframe(8.5, (bx, by, bz), 0.0, gr, pro),  # carry over the bin
+        Keyframe(9.3, (bx, by, bz), 0.0, gr, pro),
+        Keyframe(10.1, (bx, by, bz), 0.0, op, pro),  # release
+        Keyframe(11.8, (0.0, 0.0, 0.0), 0.0, re),  # back home
+        Keyframe(12.5, (0.0, 0.0, 0.0), 0.0, re),
     ]
     if pace != 1.0:
         k = [replace(f, t_s=f.t_s * pace) for f in k]
