@@ -28,6 +28,7 @@ from levr_log.robot.limits import JointLimits
 
 STREAM_GAP_S = 0.1  # targets further apart than this are not a stream (a 10 Hz floor)
 _JUMP = 2.0  # a target further than this many times v_max·period from the path is a jump, not a stream
+_ENTER = 1.05  # slack on v_max for the segment that starts a stream (arrival times are whole ticks)
 _CORNER = 2.0  # a segment's change of velocity may be this many times a_max·period (arrival jitter)
 
 
@@ -119,6 +120,9 @@ class Bridge:
         lim = self.limits
         if np.any(np.abs(v) > lim.v_max * _JUMP):
             return False  # a jump (another IK branch, a re-anchor): Ruckig, to rest, within every limit
+        if not self.streaming and (np.any(np.abs(v) > lim.v_max * _ENTER)
+                                   or np.any(np.abs(v - v0) > lim.a_max * T * _CORNER)):
+            return False  # a stream starts only where the targets are one the joints can follow as they are
         # Otherwise the path heads for the target as fast as the limits let it — within v_max, its
         # velocity change within _CORNER·a_max·T, and no faster than it can still brake to the target
         # (so a path that fell behind catches up without overshooting). A stream within the limits is
