@@ -8,7 +8,7 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 | arm state: q, dq, effort, O_T_EE | `/robot/arm/joint_state` (1 kHz) | latest at or before the tick | age ≤ 10 ms | refuse |
 | hand state: q, effort | `/robot/hand/joint_state` (100 Hz) | linear interpolation between the bracketing samples | bracket ≤ 50 ms | refuse |
 | action (default) | `/retarget/arm` + `/retarget/hand` | the path through the targets at the tick (linear between the bracketing targets; after the last, held) | latest target's age ≤ 250 ms | refuse |
-| action (`--actions commands`) | `/robot/arm/command` + `/robot/hand/command` | the same | the same | refuse |
+| action (`--actions commands`) | `/robot/arm/command` + `/robot/hand/command` | latest at or before the tick: the command in force | age ≤ 250 ms | refuse |
 | operator wrist + landmarks (levr preset) | `/vr/<side>_hand` | latest at or before the tick | age ≤ 100 ms | `tracking_valid = 0`, last value held |
 
 The grid starts at the first frame of the first camera (by name) at which every source can be
@@ -193,8 +193,9 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
             frames[cam.name] = cam.log_t_ns[np.clip(sm.index, 0, None)]
     _sample_joints(values, "arm", s.arm_state, at, clock, rules, check, sources, interpolate=False)
     _sample_joints(values, "hand", s.hand_state, at, clock, rules, check, sources, interpolate=True)
-    _sample_action(values, "action.arm", s.arm_action, at, clock, check, sources)
-    _sample_action(values, "action.hand", s.hand_action, at, clock, check, sources)
+    on_path = s.action_source == "retarget"  # retargeting's targets: their path; commands: as sent
+    _sample_action(values, "action.arm", s.arm_action, at, clock, check, sources, on_path)
+    _sample_action(values, "action.hand", s.hand_action, at, clock, check, sources, on_path)
     for side in tracking_sides:
         _sample_tracking(values, side, s.tracking.get(side), at, clock, rules, reports, (ticks[0] - origin) / NS, ticks)
 
@@ -306,7 +307,7 @@ def _sample_joints(values, group, series: JointSeries, ticks, clock, rules, chec
             values[f"{group}.{k}"] = v[idx]
 
 
-def _sample_action(values, key, series: JointSeries, ticks, clock, check, sources) -> None:
+def _sample_action(values, key, series: JointSeries, ticks, clock, check, sources, on_path: bool = True) -> None:
     src = _source(sources, key.replace("action.", "") + " action")
     t = clock(series.t_ns)
     sm = align.latest_before(t, ticks, src.tol_ns)
@@ -314,8 +315,12 @@ def _sample_action(values, key, series: JointSeries, ticks, clock, check, source
     # The path the targets describe, at the tick: levr's robot server follows a stream of targets it
     # can follow as that path (levr_log/robot/bridge.py), so this is where the command is at the tick.
     # Between two targets within the age rule, interpolated; after the last one, held.
+    held = series.position[np.clip(sm.index, 0, None)]
+    if not on_path:
+        values[key] = held  # the commands a session recorded, each in force until the next
+        return
     path, between = align.interpolate(t, series.position, ticks, src.tol_ns)
-    values[key] = np.where(between.ok[:, None], path, series.position[np.clip(sm.index, 0, None)])
+    values[key] = np.where(between.ok[:, None], path, held)
 
 
 def _sample_tracking(values, side, tr: TrackingSeries | None, ticks, clock, rules: Rules, reports, first_s: float,

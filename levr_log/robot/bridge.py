@@ -28,6 +28,7 @@ from levr_log.robot.limits import JointLimits
 
 STREAM_GAP_S = 0.1  # targets further apart than this are not a stream (a 10 Hz floor)
 _JUMP = 2.0  # a target further than this many times v_max·period from the path is a jump, not a stream
+_MIN_PERIOD_S = 0.01  # the shortest period a stream is taken to have, and the setpoint's shortest averaging window
 _ENTER = 1.05  # slack on v_max for the segment that starts a stream (arrival times are whole ticks)
 _CORNER = 2.0  # a segment's change of velocity may be this many times a_max·period (arrival jitter)
 
@@ -101,15 +102,17 @@ class Bridge:
         if ticks <= 0 or ticks * self.dt_s > STREAM_GAP_S:
             return False
         interval = ticks * self.dt_s
+        if not self.streaming and interval < _MIN_PERIOD_S:
+            return False  # two targets in a burst (a live network's jitter) do not start a stream
         if self.streaming:
-            self._period = 0.8 * self._period + 0.2 * interval
+            self._period = max(_MIN_PERIOD_S, 0.8 * self._period + 0.2 * interval)
             if self._segments:
                 start, v0 = self._segments[-1][1], self._segments[-1][4]
             else:  # a late target while coasting: from where the coast got to
                 start, v0 = self.q, self._slope
         else:  # a stream may start wherever the targets become followable, at rest or moving
             self._period = interval
-            w = max(1, round(interval / self.dt_s))
+            w = max(round(_MIN_PERIOD_S / self.dt_s), round(interval / self.dt_s))
             # The last `w` ticks of the path, averaged into the setpoint; seeded as the line the setpoint
             # moves along now, so that starting a stream keeps its position and velocity.
             self._box = self.q + np.outer(np.arange(w) - (w - 1) / 2, self.dq * self.dt_s)

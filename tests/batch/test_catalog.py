@@ -61,7 +61,7 @@ def test_one_row_per_session_and_derived_file_with_its_verdict_and_derived_files
     assert good["task"] == "pick the orange cube" and good["embodiment"] == "franka_xhand" and good["host"]
     assert 1.4 < good["duration_s"] < 1.6 and good["hand_frames"] > 90
     assert gappy["verdict"] == "discard" and any("right hand dropouts" in why for why in gappy["reasons"])
-    params = load_params("xhand_franka")
+    params = load_params()  # the default set, which the fixture retargeted with
     assert derived["kind"] == "retarget" and derived["source_sha256"] == good["sha256"]
     assert derived["params_hash"] == params.hash and derived["params_name"] == params.name
     assert good["derived"] == [{"kind": "retarget", "path": str(paths["derived"].resolve()), "params_hash": params.hash}]

@@ -82,6 +82,13 @@ class Truth:
         return np.asarray(values[i], np.float64), t - ts[i]
 
     @staticmethod
+    def path(ts, values, t):
+        """The targets' path at t: linear between the bracketing targets, the last one held after it."""
+        if t >= ts[-1] or t <= ts[0]:
+            return Truth.latest(ts, values, t)[0] if t >= ts[0] else np.asarray(values[0], np.float64)
+        return Truth.lerp(ts, values, t)
+
+    @staticmethod
     def lerp(ts, values, t):
         hi = next(k for k, x in enumerate(ts) if x >= t)
         if ts[hi] == t:
@@ -140,9 +147,9 @@ def test_every_row_action_and_state_equal_the_session_at_its_tick(exported, data
             ee, _ = truth.latest(truth.arm_t, truth.arm_ee, t)
             hq = truth.lerp(truth.hand_t, truth.hand_q, t)
             he = truth.lerp(truth.hand_t, truth.hand_eff, t)
-            a_arm, _ = truth.latest(truth.act_arm_t, truth.act_arm, t)
-            a_hand, _ = truth.latest(truth.act_hand_t, truth.act_hand, t)
-            np.testing.assert_array_equal(row["action"], np.concatenate([a_arm, a_hand]).astype(np.float32))
+            a_arm = truth.path(truth.act_arm_t, truth.act_arm, t)
+            a_hand = truth.path(truth.act_hand_t, truth.act_hand, t)
+            np.testing.assert_allclose(row["action"], np.concatenate([a_arm, a_hand]).astype(np.float32), atol=2e-6)
             np.testing.assert_array_equal(row["observation.state"],
                                           np.concatenate([q, dq, ee, hq, he]).astype(np.float32))
             assert row["frame_index"] == k and row["episode_index"] == ep

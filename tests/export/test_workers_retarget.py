@@ -60,9 +60,18 @@ def test_missing_actions_are_retargeted_on_the_fly_with_the_given_parameters(pla
     ticks = e["t0_ns"] + np.round(np.arange(e["frames"]) * (1e9 / 30)).astype(np.int64)
     table = pq.read_table(next((root / "data").rglob("*.parquet")))
     actions = np.stack(table["action"].to_numpy(zero_copy_only=False))
+    def path(rows, t):  # the targets' path at t: linear between the bracketing targets, held after the last
+        ts = np.array([r[0] for r in rows])
+        q = np.array([r[1] for r in rows], float)
+        i = int(np.searchsorted(ts, t, side="right")) - 1
+        if i + 1 >= len(ts) or ts[i] == t:
+            return q[i]
+        f = (t - ts[i]) / (ts[i + 1] - ts[i])
+        return q[i] + f * (q[i + 1] - q[i])
+
     for k, t in enumerate(ticks):
-        a = [p for ts, p in arm if ts <= t][-1] + [p for ts, p in hand if ts <= t][-1]
-        np.testing.assert_array_equal(actions[k], np.array(a, np.float32))
+        a = np.concatenate([path(arm, t), path(hand, t)])
+        np.testing.assert_allclose(actions[k], a.astype(np.float32), atol=2e-6)
 
     # …and --retargeted with that offline file gives the same rows.
     root2 = tmp_path / "ds2"

@@ -35,7 +35,7 @@ def same_params(session, derived) -> None:
 
 def assert_offline_equals_live(session, tmp_path) -> None:
     derived = tmp_path / "offline.retarget.mcap"
-    retarget_session(session, load_params("xhand_franka"), derived)
+    retarget_session(session, load_params(), derived)  # the default set, which teleop ran
     same_params(session, derived)
     for topic in (topics.RETARGET_ARM, topics.RETARGET_HAND):
         live = [(t, list(m.position), m.hold, m.source_log_time_ns) for t, m in read(session, topic)]

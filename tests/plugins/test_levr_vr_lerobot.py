@@ -248,7 +248,9 @@ def test_lerobot_teleoperate_drives_the_so101_follower_in_its_units(calibration,
             k = max(k, 0) + int(later[0])
         else:
             assert k < 0 and (w == home).all(), f"goal {i} is neither the home hold nor a retargeted target"
-    assert k == len(expected) - 1, "the last goal is the last target"
+    # The last goal is the last target (a target repeated at rest, as retargeting within the limits
+    # ends, is matched at its first copy, so compare values rather than the index).
+    assert k >= 0 and (expected[k] == expected[-1]).all(), "the last goal is the last target"
 
     # The raw MCAP re-retargets offline to the same radians, anchored at home (no levr server).
     with SessionReader([session]) as r:

@@ -218,11 +218,13 @@ class GeofikIK:
 
         With `max_joint_step_rad` set the arm stays on its branch: a candidate further than the step
         budget from `q_prev` (the budget per frame, times the frames since the last solution) is not
-        a candidate, cold searches included. Where GeoFIK's parametrisation is singular (q2 ≈ 0, q6 ≈ 0:
+        a candidate — while tracking and after a failure; a cold solve with nothing held is free. Where GeoFIK's parametrisation is singular (q2 ≈ 0, q6 ≈ 0:
         the closed form jumps while the arm need not) the numerical IK continues from `q_prev`; where
         the pose really is only on another branch the step holds with HOLD_BRANCH_SEAM."""
         cap = self.p.max_joint_step_rad
-        self._budget = None if cap is None else cap * (self._missed + 1)
+        # A cold solve with nothing held (the first frame, a re-anchor, a pose asked for from anywhere)
+        # has no previous motion to continue; after a failure the arm must continue from where it held.
+        self._budget = None if cap is None or (cold and not self._missed) else cap * (self._missed + 1)
         sol = self._solve(T_base_tool, q_prev, None if cold else self._q7)
         if sol.q is None and cap is not None and sol.hold == pb.HOLD_BRANCH_SEAM:
             sol = self._continue(T_base_tool, q_prev, self._budget) or sol
