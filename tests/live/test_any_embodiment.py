@@ -49,15 +49,11 @@ def setpoints(path, topic) -> np.ndarray:
 
 
 def assert_within(q_sp: np.ndarray, limits) -> None:
-    """The setpoints keep the limits the server promises: Ruckig's v/a/j for a lone target, and for a
-    stream it follows (levr's default retargeting sends one) v_max and a few a_max — the stream's
-    corners averaged over one period, 2·a_max in lockstep and up to ~2.5× with a live stream's arrival
-    jitter; its jerk is bounded by that period, not by Ruckig's (docs/robot-protocol.md)."""
-    v, a, _ = derivatives(q_sp)
+    v, a, j = derivatives(q_sp)
     assert (q_sp >= limits.q_min - 1e-9).all() and (q_sp <= limits.q_max + 1e-9).all()
-    assert (np.abs(v) <= limits.v_max * 1.05).all()
-    worst = float((np.abs(a) / limits.a_max).max())
-    assert worst <= 3.0, f"acceleration {worst:.2f}× a_max"
+    assert (np.abs(v) <= limits.v_max * (1 + 1e-6)).all()
+    assert (np.abs(a) <= limits.a_max * (1 + 1e-6)).all()
+    assert (np.abs(j) <= limits.j_max * (1 + 1e-4)).all()
 
 
 @pytest.mark.slow
