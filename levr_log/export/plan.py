@@ -312,9 +312,8 @@ def _sample_action(values, key, series: JointSeries, ticks, clock, check, source
     t = clock(series.t_ns)
     sm = align.latest_before(t, ticks, src.tol_ns)
     check(src, sm)
-    # The path the targets describe, at the tick: levr's robot server follows a stream of targets it
-    # can follow as that path (levr_log/robot/bridge.py), so this is where the command is at the tick.
-    # Between two targets within the age rule, interpolated; after the last one, held.
+    # Retargeting's targets: the path they describe, at the tick (between two targets within the age
+    # rule, interpolated; after the last one, held) — 30 fps samples of a 70 Hz stream, no staircase.
     held = series.position[np.clip(sm.index, 0, None)]
     if not on_path:
         values[key] = held  # the commands a session recorded, each in force until the next

@@ -1,12 +1,13 @@
-"""Joint targets a robot can follow: velocity and acceleration within its limits, frame to frame.
-
-Used on the hand's targets (`hand.within_limits`) and on the arm's (`arm.within_limits`); pure numpy,
-in the frames' own (log) time, so offline retargeting gives the same bytes as live.
+"""Joint targets a robot can follow, frame to frame, in the frames' own (log) time — so offline
+retargeting gives the same bytes as live: `RateLimiter` (velocity and acceleration, per joint; the
+hand's `hand.within_limits`) and `TrajectoryLimiter` (velocity, acceleration and jerk, the joints
+synchronised; the arm's `arm.within_limits`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 
 class RateLimiter:
@@ -54,8 +55,6 @@ class TrajectoryLimiter:
     a jerk limit shakes a grasped cube loose (both measured on `levr collect` seed 1003)."""
 
     def __init__(self, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray) -> None:
-        from ruckig import InputParameter, Ruckig, Trajectory
-
         n = len(v_max)
         self._otg, self._inp, self._traj = Ruckig(n), InputParameter(n), Trajectory(n)
         self._inp.max_velocity = np.asarray(v_max, float).tolist()
@@ -70,8 +69,6 @@ class TrajectoryLimiter:
         self._t = 0.0
 
     def __call__(self, q_in: np.ndarray, t_s: float) -> np.ndarray:
-        from ruckig import Result
-
         if self._q is None or t_s <= self._t:
             if self._q is None:
                 self._q = np.array(q_in, float)

@@ -14,7 +14,6 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from levr_log.retarget.jumps import find_jumps
 from levr_log.viz.data import SessionData
 from levr_log.viz.metrics import LIMIT_MARGIN_FRAC, SessionMetrics
 
@@ -51,7 +50,7 @@ def render(d: SessionData, m: SessionMetrics) -> dict[str, bytes]:
         if m.latency:
             out["latency"] = latency(m)
         if d.retarget:
-            out["retarget"] = retarget(d)
+            out["retarget"] = retarget(d, m)
         if d.joints:
             out["limits"] = limits(d, m)
         return out
@@ -133,7 +132,7 @@ _RETARGET_PANELS = (
 )
 
 
-def retarget(d: SessionData) -> bytes:
+def retarget(d: SessionData, m: SessionMetrics) -> bytes:
     """Per-frame diagnostics of each retargeting run; holds shaded red, arm jumps (steps over the
     velocity limit, levr_log/retarget/jumps.py) as purple lines."""
     panels = []
@@ -143,6 +142,8 @@ def retarget(d: SessionData) -> bytes:
         if series:
             panels.append((key, title, series))
     panels.append(("hold", "holds (reason code, 0 = none)", d.retarget))
+    # session_metrics made one RetargetStats per series, in order, with its jumps already found
+    jumps_of = {id(r): s.jumps for r, s in zip(d.retarget, m.retarget, strict=True)}
     fig = _figure(10, 1.9 * len(panels))
     axes = fig.subplots(len(panels), 1, squeeze=False, sharex=True)[:, 0]
     for ax, (key, title, series) in zip(axes, panels, strict=True):
@@ -154,9 +155,8 @@ def retarget(d: SessionData) -> bytes:
                 ax.plot(t[held], r.hold[held], "|", ms=8, color=f"C{i}", label=f"{label} ({int(held.sum())})")
             else:
                 ax.plot(t, r.metrics[key], lw=0.9, color=f"C{i}", label=label)
-            if r.topic.endswith("arm") and d.robot is not None and r.position.ndim == 2 \
-                    and r.position.shape[1] == d.robot.arm_dof:
-                jumps = find_jumps(r.t_ns, r.position, d.robot.arm_limits.v_max)
+            jumps = jumps_of.get(id(r))
+            if jumps is not None:
                 for jump_t in _rel_s(jumps.times_ns, d.start_ns)[:500]:  # actions the arm cannot follow
                     ax.axvline(jump_t, color=_JUMP_COLOR, alpha=0.5, lw=1)
             for hold_t in t[r.hold != 0][:2000]:

@@ -218,9 +218,10 @@ class GeofikIK:
 
         With `max_joint_step_rad` set the arm stays on its branch: a candidate further than the step
         budget from `q_prev` (the budget per frame, times the frames since the last solution) is not
-        a candidate — while tracking and after a failure; a cold solve with nothing held is free. Where GeoFIK's parametrisation is singular (q2 ≈ 0, q6 ≈ 0:
-        the closed form jumps while the arm need not) the numerical IK continues from `q_prev`; where
-        the pose really is only on another branch the step holds with HOLD_BRANCH_SEAM."""
+        a candidate — while tracking and after a failure; a cold solve with nothing held is free.
+        Where GeoFIK's parametrisation is singular (q2 ≈ 0, q6 ≈ 0: the closed form jumps while the
+        arm need not) the numerical IK continues from `q_prev`; where the pose really is only on
+        another branch the step holds with HOLD_BRANCH_SEAM."""
         cap = self.p.max_joint_step_rad
         # A cold solve with nothing held (the first frame, a re-anchor, a pose asked for from anywhere)
         # has no previous motion to continue; after a failure the arm must continue from where it held.
