@@ -104,5 +104,5 @@ def jump_lines(results: Sequence[RetargetResult]) -> list[str]:
     """A warning per output whose arm targets a robot cannot follow (levr_log/retarget/jumps.py)."""
     return [f"warning: {r.output.name} ({r.params_name}): {r.metrics.arm_jump_frames} of {r.metrics.frames} arm "
             f"frames jump over the velocity limit (largest step {r.metrics.arm_step_rad_max:.3f} rad); "
-            f"`levr report` shows when (levr's default sets keep the arm within its limits: `arm.within_limits`)"
+            f"`levr report` shows when (a set with `arm.within_limits`, e.g. xhand_franka_v3, keeps the arm within them)"
             for r in results if r.metrics.arm_jump_frames]

@@ -42,10 +42,12 @@ def _arm_path(params_name: str, seed: int, offset=(0.03, -0.02)) -> tuple[np.nda
     return np.array(ts), np.array(qs), holds
 
 
-def test_the_built_in_franka_embodiments_default_to_the_followable_set():
-    assert DEFAULT_PARAMS.stem == "xhand_franka_v3"
+def test_the_followable_set_is_shipped_beside_the_default():
+    # Not yet the built-ins' default: the stand-in operator picks the cube less often with it (34 of 40
+    # seeds against 39 of 40), see docs/evaluation.md.
+    assert DEFAULT_PARAMS.stem == "xhand_franka"
     for name in ("franka_xhand", "fr3_xhand"):
-        assert load_embodiment(name).spec.params == "xhand_franka_v3"
+        assert load_embodiment(name).spec.params == "xhand_franka"
     p = load_params("xhand_franka_v3")
     assert p.arm.within_limits and p.arm.max_joint_step_rad == pytest.approx(0.05)
 
