@@ -246,12 +246,12 @@ def test_retargeting_process_dying_holds_the_robot_and_keeps_recording(tmp_path,
     def kill_worker(k, teleop):
         if k == 60:
             after_frame(teleop, k)
-            killed["sent"] = teleop.counters["sent"]
+            killed["at"] = k
             os.kill(teleop._retarget.pid, signal.SIGKILL)
 
     run = run_live(tmp_path / "died.mcap", sim_server.port, orange_cube(), seconds=2.0, on_update=kill_worker)
     c = run.summary.counters
-    assert killed and c["failed/retarget"] > 0 and c["sent"] <= killed["sent"] + 1  # at most the one in flight
+    assert killed and c["failed/retarget"] > 0
     errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
     assert len(errors) == 1 and errors[0].startswith("retarget: the retargeting process died")
     # The recording went on: every frame the stand-in sent is in it, and it reads back whole.
@@ -260,6 +260,10 @@ def test_retargeting_process_dying_holds_the_robot_and_keeps_recording(tmp_path,
     assert wait_until(lambda: sim_server.loop.at_rest(), 10)
     sent = positions(run.out, topics.ROBOT_ARM_COMMAND)
     assert len(sent) == c["sent"] and not (sent == 0).all(axis=1).any()
+    # Results the process had already written before it died may still be sent (on a busy machine
+    # several are in its pipe), but nothing made from a frame it was given after: none came back.
+    last_before = read(run.out, topics.VR_RIGHT_HAND)[60][1].recv_mono_ns
+    assert max(m.recv_mono_ns for _, m in read(run.out, topics.ROBOT_ARM_COMMAND)) <= last_before
 
 
 def test_teleop_without_a_robot_is_one_sentence(tmp_path):
