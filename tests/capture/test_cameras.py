@@ -137,13 +137,14 @@ def test_runner_records_frames_and_calibration(tmp_path):
     s = rec.close()
     n = s.written[topics.camera_image("wrist")]
     # A file source keeps the file's clock like a real camera: a frame it fell behind on is dropped
-    # and counted (how many depends on the machine's load); every frame is one or the other.
+    # and counted (how many depends on the machine's load); every frame is one or the other, and
+    # the clock starts at the first frame, so however slow the start that one is kept.
     assert n == s.counters["camera/wrist/frames"] and n + s.counters["camera/wrist/dropped"] == 20 and n > 0
     with SessionReader([path]) as r:
         imgs = list(r.messages([topics.camera_image("wrist")]))
         stats = [stats_counters(m.msg) for m in r.messages([topics.CAPTURE_STATS])]
-    first = decode_image(imgs[0].msg)  # losslessly one of the clip's frames (the first, unless it was dropped)
-    assert first.shape == (240, 320, 3) and any(np.array_equal(first, noisy_frame("w", k)) for k in range(20))
+    first = decode_image(imgs[0].msg)  # losslessly the clip's first frame
+    assert first.shape == (240, 320, 3) and np.array_equal(first, noisy_frame("w", 0))
     for m in imgs:  # publish time = acquisition, the image stamp says the same, log time comes after
         assert m.publish_time_ns == m.msg.timestamp.ToNanoseconds() <= m.log_time_ns
     assert stats[-1]["camera/wrist/frames"] == n

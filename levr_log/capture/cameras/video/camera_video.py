@@ -39,11 +39,12 @@ class VideoCamera(CameraSource):
 
     def frames(self, stop: threading.Event) -> Iterator[Frame]:
         period_ns = int(1e9 / self.fps)
-        t0 = time.monotonic_ns()
+        t0: int | None = None  # the clock starts with the first frame, as a camera's does
         k = 0
         while not stop.is_set():
             with av.open(self.config.path) as c:
                 for vf in c.decode(video=0):
+                    t0 = time.monotonic_ns() if t0 is None else t0
                     due = t0 + k * period_ns
                     now = time.monotonic_ns()
                     if now < due and stop.wait((due - now) / 1e9):
