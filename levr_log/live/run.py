@@ -128,7 +128,7 @@ def _teleop(cfg: TeleopConfig, client: RobotClient, robot: Robot, params, on_rea
         raise
     rec = cap.recorder
     if cap.robot is not None and cap.robot.scene_xml:
-        from levr_log.sim.live import OutcomeTap, scene_of
+        from levr_log.live.outcome import OutcomeTap, scene_of
 
         scene = scene_of(cap.robot.scene_xml)
         if scene is not None:  # the sim's orange-cube task: its SUCCESS/FAILURE go into the recording

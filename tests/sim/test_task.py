@@ -8,8 +8,8 @@ import pytest
 
 from levr_log.embodiment import builtin_names
 from levr_log.robot.backends.sim import SimBackend, SimConfig
+from levr_log.robot.backends.sim.task import REST_S, SPREAD_M, YAW_DEG, cube_yaw_rad
 from levr_log.sim import FAILURE, SUCCESS, CubeScene, OutcomeWatch, cube_start, place_cube
-from levr_log.sim.task import REST_S, SPREAD_M, YAW_DEG, cube_yaw_rad
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from levr_log.embodiment import DEFAULT, Robot, load_embodiment
 from levr_log.embodiment.sim import scene_xml
 from levr_log.errors import UserError
 from levr_log.robot.backends.base import BackendConfig, EmbodiedBackend, Reading, register_backend
-from levr_log.sim.task import CubeScene, cube_start, place_cube
+from levr_log.robot.backends.sim.task import CubeScene, cube_start, place_cube
 
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -39,7 +39,7 @@ class SimConfig(BackendConfig):
     keyframe: str = "home"  # initial state
     q_arm_start: tuple[float, ...] = ()  # overrides the keyframe's arm joints (rad)
     embodiment: str = DEFAULT  # a built-in name or a YAML file
-    cube_seed: int | None = None  # the orange cube's randomised start (levr_log/sim/task.py); None: the scene's
+    cube_seed: int | None = None  # the orange cube's randomised start (levr_log/robot/backends/sim/task.py); None: the scene's
 
 
 @register_backend(SimConfig)

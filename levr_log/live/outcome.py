@@ -9,7 +9,7 @@ from google.protobuf.message import Message
 
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.sim.task import SUCCESS, CubeScene, OutcomeWatch
+from levr_log.robot.backends.sim.task import SUCCESS, CubeScene, OutcomeWatch
 
 Tap = Callable[[str, Message, int], None]
 
