@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,9 +48,9 @@ from levr_log.render.views import scene_views
 from levr_log.retarget import RetargetPipeline, load_params
 from levr_log.robot import protocol as P
 from levr_log.robot.backends.sim import SimBackend, SimConfig
+from levr_log.robot.backends.sim.task import FAILURE, SUCCESS, Outcome, OutcomeWatch, cube_yaw_rad
 from levr_log.robot.client import RobotRefused, checked
 from levr_log.robot.control import ControlLoop, Tick
-from levr_log.sim.task import FAILURE, SUCCESS, Outcome, OutcomeWatch, cube_yaw_rad
 
 COLLECT_METADATA = "levr.collect"
 TASK = "pick the orange cube and put it in the blue bin"
@@ -288,15 +290,32 @@ def outcome_line(r: EpisodeResult) -> str:
 
 
 def collect(cfg: CollectConfig, seeds: list[int], out_dir: Path,
-            on_episode: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
-    """One episode per seed into `out_dir`; a seed whose file exists is refused before any runs."""
+            on_episode: Callable[[EpisodeResult], None] | None = None, *, workers: int = 1) -> list[EpisodeResult]:
+    """One episode per seed into `out_dir`; a seed whose file exists is refused before any runs.
+    `workers` > 1 runs episodes in that many processes: each seed is still its own lockstep run, so
+    its outcome and file are the ones one process gives; `on_episode` sees them in seed order."""
     out_dir = Path(out_dir)
     taken = [s for s in seeds if (out_dir / episode_name(s)).exists()]
     if taken:
         raise UserError(f"{out_dir / episode_name(taken[0])} already exists; choose another --out or --seed")
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1, not {workers}")
+    if workers == 1 or len(seeds) == 1:
+        runs: Iterable[EpisodeResult] = (collect_episode(cfg, s, out_dir / episode_name(s)) for s in seeds)
+        return _report(runs, on_episode)
+    # spawn, never fork: the parent may already run threads (a console, an importer's pool).
+    with ProcessPoolExecutor(max_workers=min(workers, len(seeds)), mp_context=mp.get_context("spawn")) as pool:
+        runs = pool.map(collect_episode, [cfg] * len(seeds), seeds, [out_dir / episode_name(s) for s in seeds])
+        try:
+            return _report(runs, on_episode)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)  # an interrupt stops the queue, not just this wait
+            raise
+
+
+def _report(runs: Iterable[EpisodeResult], on_episode: Callable[[EpisodeResult], None] | None) -> list[EpisodeResult]:
     results = []
-    for s in seeds:
-        r = collect_episode(cfg, s, out_dir / episode_name(s))
+    for r in runs:
         results.append(r)
         if on_episode:
             on_episode(r)

@@ -14,12 +14,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from levr_log.live.outcome import OutcomeTap, scene_of
 from levr_log.log import LogFile, topics
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.robot.backends.sim import SimBackend, SimConfig
-from levr_log.sim.collect import COLLECT_METADATA, CollectConfig, collect_episode
-from levr_log.sim.live import OutcomeTap, scene_of
-from levr_log.sim.task import cube_start
+from levr_log.robot.backends.sim.task import cube_start
+from levr_log.sim.collect import COLLECT_METADATA, CollectConfig, collect, collect_episode, episode_name
 
 _EV = pb.SessionEvent
 START_WALL_NS = 1_800_000_000_000_000_000
@@ -32,7 +32,7 @@ def _events(path: Path) -> list[tuple[int, int, str, str]]:
 
 @pytest.fixture(scope="module")
 def episode(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("collect") / "seed0.mcap"
+    out = tmp_path_factory.mktemp("collect") / episode_name(0)  # the name is in the file
     r = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, out)
     assert r.path == out and out.exists() and not list(out.parent.glob(".*.partial"))
     return out
@@ -76,11 +76,19 @@ def test_same_seed_same_bytes_even_beside_cpu_hogs(episode: Path, tmp_path: Path
     timer = threading.Timer(20.0, stop_hogs)
     timer.start()
     try:
-        again = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, tmp_path / "seed0.mcap")
+        again = collect_episode(CollectConfig(start_wall_ns=START_WALL_NS), 0, tmp_path / episode_name(0))
     finally:
         timer.cancel()
         stop_hogs()
     assert again.path.read_bytes() == episode.read_bytes()
+
+
+def test_two_workers_give_each_seed_the_file_one_process_gives(episode: Path, tmp_path: Path):
+    seen = []
+    results = collect(CollectConfig(start_wall_ns=START_WALL_NS), [1, 0], tmp_path, on_episode=seen.append, workers=2)
+    assert [r.seed for r in results] == [r.seed for r in seen] == [1, 0]  # reported in the order asked
+    assert (tmp_path / episode_name(0)).read_bytes() == episode.read_bytes()
+    assert results[0].path == tmp_path / episode_name(1) and results[0].path.stat().st_size > 0
 
 
 def test_cli_collects_and_refuses_to_overwrite(tmp_path: Path):
