@@ -363,6 +363,7 @@ def collect(
     embodiment: Annotated[str | None, typer.Option(help="Built-in name or YAML file (default franka_xhand).")] = None,
     params: Annotated[str | None, typer.Option(help="Retargeting parameters: file or shipped name (default: the embodiment's).")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Seconds of sim time before an attempt counts as failed (default: the motion's length + 3).")] = None,
+    workers: Annotated[int, typer.Option(min=1, help="Episodes run in this many processes at once (each seed's file is the same either way).")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode.")] = False,
 ) -> None:
     """Collect demonstrations in simulation, in lockstep on simulation time: the stand-in operator's
@@ -371,6 +372,7 @@ def collect(
     FAILURE event. The same seed gives the same outcome on any machine, idle or busy.
 
     Example: levr collect --out demos --episodes 20
+    Example: levr collect --out demos --episodes 50 --workers 2
     Example: levr render demos/*.mcap && levr export demos/*.mcap --repo-id me/cube --root datasets/cube
     """
     from levr_log.embodiment import DEFAULT
@@ -387,7 +389,7 @@ def collect(
         else:
             console.print(outcome_line(r), soft_wrap=True)
 
-    results = collect(cfg, seeds, out, on_episode=say)
+    results = collect(cfg, seeds, out, on_episode=say, workers=workers)
     ok = sum(r.success for r in results)
     if not as_json:
         console.print(f"{ok}/{len(results)} succeeded ({100 * ok / len(results):.0f} %) → {out}", soft_wrap=True)
@@ -527,6 +529,8 @@ def export(
     params: Annotated[str | None, typer.Option("--params", "-p", help="Retargeting parameters (YAML or shipped name) for sessions without /retarget/*.")] = None,
     retargeted: Annotated[list[Path] | None, typer.Option(help="Derived file(s) from `levr retarget`, one per session (repeatable).")] = None,
     cameras: Annotated[list[Path] | None, typer.Option("--cameras", help="Camera frames from `levr render` for sim sessions (repeatable; paired by source hash). Without one a sim session is rendered on the fly.")] = None,
+    environment_state: Annotated[bool, typer.Option("--environment-state", help="Add observation.environment_state, the sim cube's pose from /sim/state (sim sessions only; privileged state, so off by default).")] = False,
+    state_only: Annotated[bool, typer.Option("--state-only", help="No camera features: sim sessions are not rendered, nothing is encoded (for state-based policies).")] = False,
     vcodec: Annotated[str, typer.Option(help="Video codec: h264 (default) or libsvtav1 (LeRobot's default, slower).")] = "h264",
     crf: Annotated[int, typer.Option(help="Video quality (lower is better and larger).")] = 23,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing ROOT once the new dataset is complete.")] = False,
@@ -545,6 +549,7 @@ def export(
     Example: levr export sessions/*.mcap --repo-id me/pick_cube --root datasets/pick_cube --workers 2
     Example: levr export s.mcap --retargeted s.retarget.mcap --preset lefranx --repo-id me/x --root out/x
     Example: levr export sim.mcap --cameras sim.cameras.mcap --repo-id me/sim --root datasets/sim
+    Example: levr export demos/*.mcap --state-only --environment-state --repo-id me/cube_state --root datasets/cube_state
     Example: levr export --repo-id me/pick_cube --root datasets/pick_cube --push-to-hub
     Example: levr export --catalog catalog.parquet --where "verdict = 'keep' AND task LIKE '%cube%'" --repo-id me/cube --root datasets/cube
     """
@@ -562,6 +567,7 @@ def export(
             actions=actions, params=params, retargeted=retargeted or (), cameras=cameras or (),
             encoding=Encoding(vcodec=vcodec, crf=crf),
             overwrite=overwrite, resume=resume, skip_invalid=skip_invalid, ray=ray,
+            environment_state=environment_state, state_only=state_only,
         ), RichReporter())
         print_summary(result)
     elif not push_to_hub:

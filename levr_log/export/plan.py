@@ -9,6 +9,7 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 | hand state: q, effort | `/robot/hand/joint_state` (100 Hz) | linear interpolation between the bracketing samples | bracket ≤ 50 ms | refuse |
 | action (default) | `/retarget/arm` + `/retarget/hand` | the path through the targets at the tick (linear between the bracketing targets; after the last, held) | latest target's age ≤ 250 ms | refuse |
 | action (`--actions commands`) | `/robot/arm/command` + `/robot/hand/command` | latest at or before the tick: the command in force | age ≤ 250 ms | refuse |
+| environment state (`--environment-state`, sim only) | `/sim/state` (1 kHz): the cube's free-joint pose | latest at or before the tick, on simulated time | age ≤ 10 ms | refuse |
 | operator wrist + landmarks (levr preset) | `/vr/<side>_hand` | latest at or before the tick | age ≤ 100 ms | `tracking_valid = 0`, last value held |
 
 The grid starts at the first frame of the first camera (by name) at which every source can be
@@ -196,6 +197,13 @@ def plan_episode(s: SessionStreams, w: Window, rules: Rules, *, label: str, trac
     on_path = s.action_source == "retarget"  # retargeting's targets: their path; commands: as sent
     _sample_action(values, "action.arm", s.arm_action, at, clock, check, sources, on_path)
     _sample_action(values, "action.hand", s.hand_action, at, clock, check, sources, on_path)
+    if s.cube is not None:
+        # The cube's pose on simulated time, as the frame's robot state is (latest sample at or before).
+        t_sim, pose = s.cube
+        src = _Source("environment state", topics.SIM_STATE, "latest", t_sim, int(round(rules.arm_state_max_age_s * NS)))
+        sm = align.latest_before(t_sim, at, src.tol_ns)
+        check(src, sm)
+        values["env.cube_pose"] = pose[np.clip(sm.index, 0, None)]
     for side in tracking_sides:
         _sample_tracking(values, side, s.tracking.get(side), at, clock, rules, reports, (ticks[0] - origin) / NS, ticks)
 

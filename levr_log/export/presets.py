@@ -28,6 +28,9 @@ from levr_log.export.plan import EpisodePlan
 from levr_log.viz.geometry import T_base_vr, points_to_base
 
 IMAGE_NAMES = ["height", "width", "channels"]
+ENV_STATE = "observation.environment_state"
+# The cube's free joint as MuJoCo stores it, in the world frame (m; unit quaternion w, x, y, z).
+ENV_STATE_NAMES = ("cube.x", "cube.y", "cube.z", "cube.qw", "cube.qx", "cube.qy", "cube.qz")
 
 
 def _float(names: list[str]) -> dict:
@@ -44,12 +47,17 @@ class Preset:
     operator_features: bool = False
     # Which sampled values make observation.state, in order (see plan.py).
     state_columns: tuple[str, ...] = ("arm.pos", "arm.vel", "arm.ee_pose", "hand.pos", "hand.effort")
+    # observation.environment_state: the sim cube's pose. Opt-in: it is privileged state a real
+    # robot's policy does not have, and LeRobot's policies take every observation.* they are given.
+    environment_state: bool = False
 
     def camera_key(self, camera: str) -> str:
         return f"observation.images.{dict(self.camera_renames).get(camera, camera)}"
 
     def features(self, cameras: dict[str, tuple[int, int]], sides: tuple[str, ...]) -> dict[str, dict]:
         feats = {"action": _float(list(self.action_names)), "observation.state": _float(list(self.state_names))}
+        if self.environment_state:
+            feats[ENV_STATE] = _float(list(ENV_STATE_NAMES))
         for cam in sorted(cameras):
             h, w = cameras[cam]
             feats[self.camera_key(cam)] = {"dtype": "video", "shape": (h, w, 3), "names": list(IMAGE_NAMES)}
@@ -70,6 +78,8 @@ class Preset:
             "action": np.concatenate([v["action.arm"], v["action.hand"]], axis=1),
             "observation.state": np.concatenate([v[c] for c in self.state_columns], axis=1),
         }
+        if self.environment_state:
+            out[ENV_STATE] = v["env.cube_pose"]
         if self.operator_features:
             A, t = T_base_vr(*(plan.calibration or ()))
             for side in sides:

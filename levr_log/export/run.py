@@ -82,6 +82,8 @@ class ExportRequest:
     resume: bool = False
     skip_invalid: bool = False
     ray: str | None = None  # a Ray cluster's address (levr_log/batch): scans, shards and the merge run on it
+    environment_state: bool = False  # + observation.environment_state: the sim cube's pose (sim sessions only)
+    state_only: bool = False  # no camera features (sim sessions are not rendered): for state-based policies
     merge_group: int = MERGE_GROUP  # shards merged per task of the merge tree (see _merge_tree)
 
     @property
@@ -224,6 +226,7 @@ def _run_with(req, rules, partial, rep, params, scan_args, pool: Workers) -> Exp
         "rules": rules.as_dict(),
         "encoding": req.encoding.as_dict(), "actions": req.actions, "task": req.task, "repo_id": req.repo_id,
         "skip_invalid": req.skip_invalid, "params": params["hash"] if params else "",
+        "environment_state": req.environment_state, "state_only": req.state_only,
         "features": features, "levr": _levr_version(),
     })
     _check_state(partial, fingerprint)
@@ -264,7 +267,7 @@ def _scan_one(args) -> SessionScan:
     from levr_log.embodiment.session import session_embodiment
 
     robot = session_embodiment(session)
-    preset = make_preset(req.preset, robot)
+    preset = dataclasses.replace(make_preset(req.preset, robot), environment_state=req.environment_state)
     with LogFile(session) as lf:
         has_retarget = topics.RETARGET_ARM in lf.topics
         renderable = topics.SIM_STATE in lf.topics and RENDER_METADATA in lf.metadata() and not any(
@@ -275,11 +278,16 @@ def _scan_one(args) -> SessionScan:
 
         derived = (*derived, retarget_to_file(session, req.params,
                                               partial / "derived" / f"{index:04d}-{session.stem}.retarget.mcap"))
-    if renderable and "cameras" not in kinds:
+    if req.state_only:
+        derived = tuple(d for d in derived if derived_kind(d) != "cameras")
+    elif renderable and "cameras" not in kinds:
         from levr_log.render.session import render_to_file
 
         derived = (*derived, render_to_file(session, partial / "derived" / f"{index:04d}-{session.stem}.cameras.mcap"))
-    s = load_session(session, derived, action_source=req.actions, sha256=sha256, robot=robot)
+    s = load_session(session, derived, action_source=req.actions, sha256=sha256, robot=robot,
+                     environment_state=req.environment_state)
+    if req.state_only:
+        s.cameras = {}
     sides = tuple(sorted(s.tracking)) or ("right",)
     episodes, refused = [], []
     wins = windows(s.events, s.start_ns, s.end_ns)

@@ -31,7 +31,13 @@ from levr_log.embodiment import Robot
 from levr_log.embodiment.session import session_embodiment
 from levr_log.errors import UserError
 from levr_log.log import LogFile, topics
-from levr_log.log.metadata import DERIVED_METADATA, EMBODIMENT_METADATA, SESSION_METADATA, file_sha256
+from levr_log.log.metadata import (
+    DERIVED_METADATA,
+    EMBODIMENT_METADATA,
+    SCENE_ATTACHMENT,
+    SESSION_METADATA,
+    file_sha256,
+)
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.render.timeline import SimTimeline
 
@@ -92,6 +98,9 @@ class SessionStreams:
     calibration: tuple[np.ndarray, np.ndarray] | None = None
     sim: SimTimeline | None = None  # a sim session's sim ↔ host clock pairs
     robot: Robot | None = None  # the embodiment the state and the actions are of
+    # The cube's pose in the world (x, y, z m; qw, qx, qy, qz) per /sim/state sample, on simulated
+    # time: (sim_time_ns [n], pose [n, 7]); only when asked for (`environment_state=True`).
+    cube: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def task(self) -> str:
@@ -213,6 +222,7 @@ def load_session(
     action_source: str = "retarget",
     sha256: Mapping[str, str] | None = None,
     robot: Robot | None = None,
+    environment_state: bool = False,
 ) -> SessionStreams:
     """Read one session (and its derived retargeting files) into arrays.
 
@@ -220,7 +230,8 @@ def load_session(
     apart by their `levr.derived` kind. When retargeting files are given, `/retarget/*` come only
     from them (a live session may carry its own, and two sets of actions must never be interleaved).
     `sha256` holds content hashes the caller already computed (`str(path)` → hex digest); every
-    other file is hashed here.
+    other file is hashed here. `environment_state`: also keep the cube's pose from the sim state (a
+    levr_cube sim session only; anything else is refused in one sentence).
     """
     if action_source not in ACTION_SOURCES:
         raise UserError(f"actions must come from one of {', '.join(ACTION_SOURCES)}, not {action_source!r}")
@@ -244,6 +255,8 @@ def load_session(
     cam_first: dict[str, object] = {}
     cam_file: dict[str, Path] = {}
     sim_rows: list[tuple[int, int, int, int]] = []  # (tick, sim, device, host) per /sim/state sample
+    qpos_rows: list = []  # the scene's qpos per sample, when the cube's pose is wanted
+    scene_xml: str | None = None
     events: list[tuple[int, int, str]] = []
     derived_meta: list[dict[str, dict[str, str]]] = []
     start_ns = end_ns = 0
@@ -263,6 +276,9 @@ def load_session(
             else:
                 metadata = lf.metadata()
                 start_ns, end_ns = lf.start_ns, lf.end_ns
+                if environment_state:
+                    data = lf.attachment(SCENE_ATTACHMENT)
+                    scene_xml = data.decode("utf-8", "replace") if data is not None else None
             arm_act.file = hand_act.file = file
             for m in lf.messages(log_time_order=False):  # file order: every series is sorted below
                 topic = m.topic
@@ -287,6 +303,8 @@ def load_session(
                 elif topic == topics.SIM_STATE:
                     s_ = m.msg
                     sim_rows.append((s_.tick, s_.sim_time_ns, s_.device_time_ns, m.publish_time_ns))
+                    if environment_state:
+                        qpos_rows.append(s_.qpos)
                 elif topic == topics.ROBOT_ARM_STATE:
                     arm_state.add(m.publish_time_ns, m.msg)
                 elif topic == topics.ROBOT_HAND_STATE:
@@ -303,6 +321,7 @@ def load_session(
                             R = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
                             calibration = (R, np.array([t.x, t.y, t.z], np.float64))
     sim = _sim_timeline(sim_rows)
+    cube = _cube_poses(path, scene_xml, sim_rows, qpos_rows) if environment_state else None
     cameras = {}
     for name in sorted(cam_times):
         t = np.asarray(cam_times[name], np.int64)
@@ -332,7 +351,29 @@ def load_session(
         calibration=calibration,
         sim=sim,
         robot=robot,
+        cube=cube,
     )
+
+
+def _cube_poses(path: Path, scene_xml: str | None, sim_rows: list, qpos_rows: list) -> tuple[np.ndarray, np.ndarray]:
+    """The cube's free-joint pose at every sim-state sample, sorted by simulated time."""
+    if not sim_rows or scene_xml is None:
+        raise UserError(f"{path.name} is not a sim session with its scene (no /sim/state or no {SCENE_ATTACHMENT}): "
+                        "the environment state is the simulated cube's pose")
+    from levr_log.render.renderer import load_scene
+    from levr_log.robot.backends.sim.task import CubeScene
+
+    try:
+        qadr = CubeScene.of(load_scene(scene_xml, where=f"{path.name}: {SCENE_ATTACHMENT}")).cube_qadr
+    except KeyError as e:
+        raise UserError(f"{path.name}'s scene has no {e.args[0]}: the environment state is the orange-cube task's") from None
+    width = {len(q) for q in qpos_rows}
+    if len(width) != 1 or next(iter(width)) < qadr + 7:
+        raise UserError(f"{path.name}: /sim/state qpos does not fit its scene (the cube's pose is not in it)")
+    t = np.asarray([r[1] for r in sim_rows], np.int64)
+    pose = np.asarray([list(q[qadr : qadr + 7]) for q in qpos_rows], np.float64)
+    order = np.argsort(t, kind="stable")
+    return t[order], pose[order]
 
 
 def _same_embodiment(derived: Path, robot: Robot, session: Path) -> None:

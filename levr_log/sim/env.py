@@ -8,7 +8,9 @@ ends where dataset frame k+1 was drawn. An action the robot server would refuse 
 finite, outside the joint limits) is refused here too: the loop keeps its previous target (the arm
 holds), never zeros, and the refusal is counted. The observation is the `levr` preset's
 `observation.state` and the scene's cameras drawn by levr's renderer from the sim state, at the
-dataset's size. `OutcomeWatch` decides the episode on every control tick, as collection does.
+dataset's size (none with `cameras=False`), and with `environment_state=True` the cube's pose, as
+`levr export --state-only --environment-state` writes them. `OutcomeWatch` decides the episode on
+every control tick, as collection does.
 
 No gym in here: the LeRobot env plugin (plugins/lerobot_env_levr) wraps this class.
 """
@@ -22,14 +24,14 @@ import numpy as np
 
 from levr_log.embodiment import DEFAULT, Robot, load_embodiment
 from levr_log.embodiment.limits import OutOfLimits
-from levr_log.export.presets import preset
+from levr_log.export.presets import ENV_STATE_NAMES, preset
 from levr_log.render.renderer import SceneRenderer, load_scene
 from levr_log.render.timeline import frame_sim_ns
 from levr_log.render.views import DEFAULT_HEIGHT, DEFAULT_WIDTH, View, scene_views
 from levr_log.robot.backends.sim import SimBackend, SimConfig
+from levr_log.robot.backends.sim.task import Outcome, OutcomeWatch
 from levr_log.robot.client import InvalidTarget, checked
 from levr_log.robot.control import ControlLoop, Tick
-from levr_log.sim.task import Outcome, OutcomeWatch
 
 DEFAULT_FPS = 30  # the export's
 
@@ -41,14 +43,17 @@ class CubeEnvConfig:
     width: int = DEFAULT_WIDTH
     height: int = DEFAULT_HEIGHT
     episode_steps: int | None = None  # steps after reset without success → failure; None: no limit
+    cameras: bool = True  # False: nothing is rendered (a state-only policy; `levr export --state-only`)
+    environment_state: bool = False  # also observe the cube's pose (`levr export --environment-state`)
 
 
 @dataclass
 class StepResult:
     state: np.ndarray  # float32, the `levr` preset's observation.state
-    images: dict[str, np.ndarray]  # view name → H×W×3 uint8
+    images: dict[str, np.ndarray]  # view name → H×W×3 uint8 (none without cameras)
     outcome: Outcome | None  # decided during this step (once per episode)
     refused: str | None  # why the action was refused (the arm held its previous target)
+    environment_state: np.ndarray | None = None  # float32 (7,): the cube's pose, as the export's
 
 
 @dataclass
@@ -69,8 +74,10 @@ class CubeEnv:
         self.backend = SimBackend(SimConfig(embodiment=self.config.embodiment), self.robot)
         self.scene = self.backend.cube_scene()  # UserError if this embodiment's scene has no cube task
         self.arm_limits, self.hand_limits = self.backend.limits()
-        self.views: list[View] = scene_views(self.config.width, self.config.height, float(self.config.fps))
-        self._renderer = SceneRenderer(load_scene(self.backend.scene_xml(), self.views), self.views)
+        self.views: list[View] = scene_views(self.config.width, self.config.height, float(self.config.fps)) \
+            if self.config.cameras else []
+        self._renderer = SceneRenderer(load_scene(self.backend.scene_xml(), self.views), self.views) if self.views else None
+        self._look: SceneRenderer | None = None
         self.period_ns = round(1e9 / self.backend.rate_hz)
         self.loop: ControlLoop | None = None
         self.watch: OutcomeWatch | None = None
@@ -121,13 +128,26 @@ class CubeEnv:
         self.counters.steps += 1
         return self._observe(tick, outcome, refused)
 
+    @property
+    def environment_state_dim(self) -> int:
+        return len(ENV_STATE_NAMES)
+
     def render(self) -> np.ndarray:
-        """The third-person view of the last observation (RGB)."""
+        """The third-person view of the last observation (RGB); drawn now if the env has no cameras."""
+        if not self.last_images:  # no cameras: a view for whoever asks (a video of the rollout)
+            assert self.loop is not None and self.loop.latest.sim is not None, "reset() first"
+            if self._look is None:
+                view = [v for v in scene_views(self.config.width, self.config.height, float(self.config.fps))
+                        if v.name == "third_person"]
+                self._look = SceneRenderer(load_scene(self.backend.scene_xml(), view), view)
+            return self._look.render(self.loop.latest.sim.qpos)["third_person"]
         name = "third_person" if "third_person" in self.last_images else self.views[0].name
         return self.last_images[name]
 
     def close(self) -> None:
-        self._renderer.close()
+        for r in (self._renderer, self._look):
+            if r is not None:
+                r.close()
 
     # -- internals -------------------------------------------------------------------------------
     def _time_limit_s(self) -> float | None:
@@ -165,8 +185,12 @@ class CubeEnv:
             parts += [s.hand_q, s.hand_effort]
         state = np.concatenate(parts).astype(np.float32)
         assert tick.sim is not None
-        self.last_images = self._renderer.render(tick.sim.qpos)
-        return StepResult(state, self.last_images, outcome, refused)
+        self.last_images = self._renderer.render(tick.sim.qpos) if self._renderer is not None else {}
+        env = None
+        if self.config.environment_state:
+            a = self.scene.cube_qadr
+            env = np.asarray(tick.sim.qpos[a : a + 7], dtype=np.float32)
+        return StepResult(state, self.last_images, outcome, refused, env)
 
 
 __all__ = ["DEFAULT_FPS", "CubeEnv", "CubeEnvConfig", "StepResult"]

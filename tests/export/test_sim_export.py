@@ -94,3 +94,35 @@ def test_a_host_time_grid_would_have_refused_this_session(late):
     w = windows(s.events, s.start_ns, s.end_ns)[0]
     with pytest.raises(EpisodeRefused, match="camera"):
         plan_episode(s, w, Rules(), label="episode 1/1")
+
+
+def test_state_only_export_with_the_cube_pose_renders_nothing_and_matches_the_sim(late, tmp_path):
+    root = tmp_path / "state"
+    result = export(ExportRequest([late], repo_id="local/state", root=root, state_only=True, environment_state=True))
+    ds = LeRobotDataset("local/state", root=root)
+    assert not [k for k, f in ds.meta.features.items() if f["dtype"] in ("video", "image")]
+    assert ds.meta.features["observation.environment_state"]["names"] == [
+        "cube.x", "cube.y", "cube.z", "cube.qw", "cube.qx", "cube.qy", "cube.qz"]
+    assert not list(root.rglob("*.mp4")) and len(ds) == result.frames
+    # Each frame holds the cube's pose at its own sim instant (the fixture's cube slides along x).
+    s = load_session(late)
+    sim_ns, host_ns = s.sim.frames(30.0)
+    k0 = int(np.searchsorted(host_ns, read_provenance(root)["episodes"][0]["t0_ns"]))
+    with LogFile(late) as lf:
+        from levr_log.render.session import session_scene as scene_of_file
+        from levr_log.robot.backends.sim.task import CubeScene
+
+        qadr = CubeScene.of(load_scene(scene_of_file(lf))).cube_qadr
+        states = {m.msg.sim_time_ns: np.asarray(m.msg.qpos) for m in lf.messages([topics.SIM_STATE])}
+    env = np.stack([ds[k]["observation.environment_state"].numpy() for k in range(0, len(ds), 7)])
+    want = np.stack([states[int(sim_ns[k0 + k])][qadr : qadr + 7] for k in range(0, len(ds), 7)]).astype(np.float32)
+    assert np.array_equal(env, want) and np.ptp(env[:, 0]) > 0.01
+
+
+def test_environment_state_of_a_session_without_a_sim_is_one_sentence(tmp_path):
+    from levr_log.errors import UserError
+
+    real = build_session(tmp_path / "real.mcap", SessionSpec(seconds=1.0, retarget=True))
+    with pytest.raises(UserError, match="not a sim session") as e:
+        export(ExportRequest([real], repo_id="local/x", root=tmp_path / "x", environment_state=True))
+    assert "\n" not in str(e.value) and not (tmp_path / "x").exists() and not (tmp_path / "x.partial").exists()

@@ -246,6 +246,47 @@ def test_lerobot_eval_runs_a_trained_act_to_the_end(demos):
     assert 0 <= episode["refused_actions"] <= 20
 
 
+def test_state_only_path_with_the_cube_pose_trains_and_evaluates(demos):
+    """`levr export --state-only --environment-state` and the env with `cameras=false
+    environment_state=true` are one schema; an ACT trained on it (no images: the cube's pose is its
+    ENV input) runs in `lerobot-eval` without a frame rendered for the policy."""
+    from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot.envs.utils import env_to_policy_features
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    d = demos["dir"]
+    root, repo = d / "state_dataset", "local/levr_cube_state"
+    run([BIN / "levr", "export", *demos["sessions"], "--state-only", "--environment-state", "--repo-id", repo,
+         "--root", root], d / "export_state.log")
+    meta = LeRobotDatasetMetadata(repo, root=root)
+    cfg, vec = make_env(cameras=False, environment_state=True)
+    try:
+        got, want = env_to_policy_features(cfg), dataset_to_policy_features(meta.features)
+        assert {k: (f.type, tuple(f.shape)) for k, f in got.items()} == \
+            {k: (f.type, tuple(f.shape)) for k, f in want.items()}
+        assert sorted(got) == ["action", "observation.environment_state", "observation.state"]
+        env = vec.envs[0]
+        obs, _ = env.reset(seed=SEED)
+        assert "pixels" not in obs and env.unwrapped.core.last_images == {}
+        first = LeRobotDataset(repo, root=root)[0]["observation.environment_state"].numpy()
+        assert np.allclose(obs["environment_state"], first, atol=1e-4)  # the seed's cube, where the data has it
+        assert env.render().shape == (H, W, 3)  # a look for a video, drawn only when asked
+    finally:
+        vec.close()
+    run([BIN / "lerobot-train", f"--dataset.repo_id={repo}", f"--dataset.root={root}", "--policy.type=act",
+         "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.chunk_size=10", "--policy.n_action_steps=10",
+         *SMALL_ACT, "--steps=2", "--batch_size=2", "--num_workers=0", f"--output_dir={d / 'train_state'}",
+         "--wandb.enable=false", "--save_freq=2"], d / "train_state.log", cwd=d)
+    out, log = d / "eval_state", d / "state_episodes.jsonl"
+    run([BIN / "lerobot-eval", "--env.type=levr_cube", "--env.cameras=false", "--env.environment_state=true",
+         f"--env.observation_width={W}", f"--env.observation_height={H}", "--env.episode_length=20",
+         f"--env.episode_log={log}", f"--policy.path={d / 'train_state' / 'checkpoints' / 'last' / 'pretrained_model'}",
+         "--eval.n_episodes=1", "--eval.batch_size=1", f"--seed={SEED}", f"--output_dir={out}"], d / "eval_state.log")
+    assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+    (episode,) = [json.loads(line) for line in log.read_text().splitlines()]
+    assert episode["seed"] == SEED and episode["steps"] == 20
+
+
 def test_replay_policy_plays_episode_k_on_its_kth_reset(demos, capsys):
     import torch
     from lerobot.policies.factory import get_policy_class

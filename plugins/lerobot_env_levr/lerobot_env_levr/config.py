@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 from levr_log.embodiment import DEFAULT, load_embodiment
-from levr_log.export.presets import preset
+from levr_log.export.presets import ENV_STATE_NAMES, preset
 from levr_log.render.views import SCENE_CAMERAS
 from levr_log.sim.collect import TASK
 
@@ -36,6 +36,11 @@ class LevrCubeEnvConfig(EnvConfig):
     # Append one JSON line per ended episode here (seed, outcome and its reason, sim time, refused
     # actions, the cube's final position): lerobot-eval itself keeps only success per episode.
     episode_log: str | None = None
+    # What the policy observes, as the dataset it was trained on holds it: `cameras=false` for a
+    # `levr export --state-only` dataset (nothing is rendered), `environment_state=true` for one
+    # exported with `--environment-state` (the cube's pose; privileged, so off by default).
+    cameras: bool = True
+    environment_state: bool = False
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -47,7 +52,10 @@ class LevrCubeEnvConfig(EnvConfig):
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(len(p.state_names),)),
         }
         self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE}
-        for cam in SCENE_CAMERAS:
+        if self.environment_state:
+            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(len(ENV_STATE_NAMES),))
+            self.features_map["environment_state"] = OBS_ENV_STATE
+        for cam in SCENE_CAMERAS if self.cameras else ():
             key = f"pixels/{cam}"
             self.features[key] = PolicyFeature(type=FeatureType.VISUAL,
                                                shape=(self.observation_height, self.observation_width, 3))
@@ -68,5 +76,7 @@ class LevrCubeEnvConfig(EnvConfig):
             "task_text": self.task_text,
             "render_mode": self.render_mode,
             "episode_log": self.episode_log,
+            "cameras": self.cameras,
+            "environment_state": self.environment_state,
             "max_episode_steps": self.episode_length,
         }

@@ -9,16 +9,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from levr_log.robot.backends.sim.task import SUCCESS
 from levr_log.sim.env import CubeEnv, CubeEnvConfig, StepResult
-from levr_log.sim.task import SUCCESS
 
 
 class LevrCubeGymEnv(gym.Env):
-    """Observations: `agent_pos` (the `levr` preset's observation.state, float32) and `pixels/<view>`
-    (the scene's cameras, uint8 H×W×3), which LeRobot maps to observation.state and
-    observation.images.<view>. Action: the arm and end-effector joint targets (rad), float32.
+    """Observations: `agent_pos` (the `levr` preset's observation.state, float32), `pixels/<view>`
+    (the scene's cameras, uint8 H×W×3; none with `cameras=False`) and, with `environment_state=True`,
+    `environment_state` (the cube's pose, float32 [7]), which LeRobot maps to observation.state,
+    observation.images.<view> and observation.environment_state. Action: the arm and end-effector joint targets (rad), float32.
 
-    `reset(seed=s)` puts the cube at its start for seed s (levr_log/sim/task.py `cube_start`); a reset
+    `reset(seed=s)` puts the cube at its start for seed s (levr_log/robot/backends/sim/task.py `cube_start`); a reset
     without a seed takes the next one. The episode terminates when the task's `OutcomeWatch`
     decides — success (cube at rest in the bin) or failure (cube off the table, or the time limit of
     `episode_length` steps) — and `info["is_success"]` says which.
@@ -27,19 +28,23 @@ class LevrCubeGymEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, embodiment: str = "franka_xhand", fps: int = 30, width: int = 320, height: int = 240,
-                 episode_length: int = 600, task_text: str = "", render_mode: str = "rgb_array", episode_log: str | None = None) -> None:
+                 episode_length: int = 600, task_text: str = "", render_mode: str = "rgb_array", episode_log: str | None = None,
+                 cameras: bool = True, environment_state: bool = False) -> None:
         super().__init__()
         self.core = CubeEnv(CubeEnvConfig(embodiment=embodiment, fps=fps, width=width, height=height,
-                                          episode_steps=episode_length))
+                                          episode_steps=episode_length, cameras=cameras,
+                                          environment_state=environment_state))
         self.metadata = {**self.metadata, "render_fps": fps}
         self.render_mode = render_mode
         self.task = self.task_description = task_text
         self._next_seed = 0
         img = spaces.Box(0, 255, (height, width, 3), np.uint8)
-        self.observation_space = spaces.Dict({
-            "agent_pos": spaces.Box(-np.inf, np.inf, (self.core.state_dim,), np.float32),
-            "pixels": spaces.Dict({v.name: img for v in self.core.views}),
-        })
+        obs = {"agent_pos": spaces.Box(-np.inf, np.inf, (self.core.state_dim,), np.float32)}
+        if environment_state:
+            obs["environment_state"] = spaces.Box(-np.inf, np.inf, (self.core.environment_state_dim,), np.float32)
+        if self.core.views:
+            obs["pixels"] = spaces.Dict({v.name: img for v in self.core.views})
+        self.observation_space = spaces.Dict(obs)
         self.action_space = spaces.Box(self.core.action_low.astype(np.float32),
                                        self.core.action_high.astype(np.float32), dtype=np.float32)
         self._outcome_kind = ""
@@ -89,4 +94,9 @@ class LevrCubeGymEnv(gym.Env):
 
     @staticmethod
     def _obs(r: StepResult) -> dict:
-        return {"agent_pos": r.state, "pixels": dict(r.images)}
+        obs: dict = {"agent_pos": r.state}
+        if r.environment_state is not None:
+            obs["environment_state"] = r.environment_state
+        if r.images:
+            obs["pixels"] = dict(r.images)
+        return obs
