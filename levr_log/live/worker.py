@@ -108,6 +108,7 @@ class RetargetProcess:
             raise UserError("the retargeting process rebuilt different parameters or embodiment from their YAML")
         self._seq = 0
         self._pending: dict[int, object] = {}
+        self._results = 0  # results handled so far: drain() waits while this moves
         self._lock = threading.Lock()
         self._idle = threading.Condition(self._lock)
         self._dead: str | None = None
@@ -146,8 +147,8 @@ class RetargetProcess:
             self.on_result(ctx, outputs, retargeted_ns, error)
             with self._lock:  # done only once its result is handled: drain() waits for that
                 self._pending.pop(seq, None)
-                if not self._pending:
-                    self._idle.notify_all()
+                self._results += 1
+                self._idle.notify_all()
         self._proc.join(1.0)
         with self._lock:
             self._dead = self._dead or f"the retargeting process died (exit code {self._proc.exitcode})"
@@ -157,14 +158,15 @@ class RetargetProcess:
             self.on_result(ctx, [], 0, self._dead)
 
     def drain(self, timeout_s: float = 5.0) -> bool:
-        """Wait until every submitted step has come back (True) or `timeout_s` passed."""
-        deadline = time.monotonic() + timeout_s
+        """Wait until every submitted step has come back (True), or until none has come back for
+        `timeout_s` (False): a backlog a busy machine built up is taken whole, however long it is,
+        while a process that stopped answering costs only the timeout."""
         with self._lock:
             while self._pending:
-                left = deadline - time.monotonic()
-                if left <= 0:
+                before = self._results
+                self._idle.wait(timeout_s)
+                if self._results == before and self._pending:
                     return False
-                self._idle.wait(left)
         return True
 
     def close(self) -> None:

@@ -1,0 +1,50 @@
+"""Closing teleop takes the whole retargeting backlog a busy machine built up (the demo's export
+refused a session whose last 4 s of frames were dropped after a fixed 5 s wait), and still gives up
+on a process that stopped answering."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from levr_log.live.worker import RetargetProcess
+
+
+def backlog(n: int) -> RetargetProcess:
+    """The drain bookkeeping of a RetargetProcess with `n` steps out, no child process."""
+    w = RetargetProcess.__new__(RetargetProcess)
+    w._pending = {i: None for i in range(n)}
+    w._results = 0
+    w._lock = threading.Lock()
+    w._idle = threading.Condition(w._lock)
+    return w
+
+
+def answer(w: RetargetProcess, n: int, every_s: float) -> threading.Thread:
+    def run() -> None:
+        for i in range(n):
+            time.sleep(every_s)
+            with w._lock:
+                w._pending.pop(i, None)
+                w._results += 1
+                w._idle.notify_all()
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def test_a_backlog_longer_than_the_timeout_is_taken_whole():
+    w = backlog(30)
+    t = answer(w, 30, 0.1)  # 3 s of results, one every 0.1 s; the timeout is 2 s of silence
+    assert w.drain(timeout_s=2.0) is True and not w._pending
+    t.join()
+
+
+def test_a_process_that_stops_answering_costs_only_the_timeout():
+    w = backlog(10)
+    t = answer(w, 3, 0.05)  # three come back, then nothing
+    t0 = time.monotonic()
+    assert w.drain(timeout_s=0.5) is False
+    assert len(w._pending) == 7 and time.monotonic() - t0 < 30  # bounded (generously: a busy machine)
+    t.join()
