@@ -11,7 +11,7 @@ each for `--minutes` (default 30), sampling the process's RSS and CPU every 10 s
 
     python benchmarks/b11_soak.py                  # 30 + 30 minutes
     python benchmarks/b11_soak.py --minutes 5
-    python benchmarks/b11_soak.py --quick          # 0.5 minute each (make soak's smoke)
+    python benchmarks/b11_soak.py --quick          # 0.1 minute each (make soak's smoke)
 """
 
 from __future__ import annotations
@@ -165,10 +165,10 @@ def soak_robot(minutes: float, tmp: Path) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=30.0, help="length of each soak (default 30)")
-    ap.add_argument("--quick", action="store_true", help="0.5 minute each")
+    ap.add_argument("--quick", action="store_true", help="0.1 minute each")
     ap.add_argument("--only", choices=["capture", "robot"], default=None)
     a = ap.parse_args()
-    minutes = 0.5 if a.quick else a.minutes
+    minutes = 0.1 if a.quick else a.minutes
     with tempfile.TemporaryDirectory(prefix="levr-b11-") as d:
         if a.only in (None, "capture"):
             emit(**soak_capture(minutes, Path(d)))

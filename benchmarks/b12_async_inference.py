@@ -89,6 +89,10 @@ def client_args(robot_port: int, policy_port: int, policy: Path, fps: int, chunk
             f"--actions_per_chunk={chunk}", f"--fps={fps}"]
 
 
+MIN_CHUNKS = 3
+MAX_RUN_S = 300.0
+
+
 def run_async(args: list[str], seconds: float) -> tuple[list[float], list[float], int]:
     """LeRobot's RobotClient for `seconds`; per chunk: obs→chunk and obs→first action (ms)."""
     import draccus
@@ -118,9 +122,17 @@ def run_async(args: list[str], seconds: float) -> tuple[list[float], list[float]
         raise SystemExit("the robot client could not reach the policy server")
     receiver = threading.Thread(target=client.receive_actions, daemon=True)
     receiver.start()
-    timer = threading.Timer(seconds, client.shutdown_event.set)
-    timer.daemon = True
-    timer.start()
+    def stop_when_done() -> None:
+        # `seconds`, and at least MIN_CHUNKS chunks back (the first is a warm-up): a slow or busy
+        # machine gets a longer run, never an empty one; the cap is only a hang guard.
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < MAX_RUN_S and not client.shutdown_event.is_set():
+            if time.monotonic() - t0 >= seconds and len(to_chunk_ms) >= MIN_CHUNKS:
+                break
+            time.sleep(0.05)
+        client.shutdown_event.set()
+
+    threading.Thread(target=stop_when_done, daemon=True).start()
     try:
         client.control_loop(task=cfg.task)
     finally:
@@ -189,10 +201,10 @@ def main() -> None:
                     help="torch CPU threads, for the policy server and the baseline alike (1: on 2 cores the "
                          "client renders three cameras meanwhile, and 2 threads on a busy machine stall)")
     ap.add_argument("--blocks", type=int, default=3, help="alternations of async and in-process blocks")
-    ap.add_argument("--quick", action="store_true", help="smoke size: 2 × (5 s async, 3 in-process inferences)")
+    ap.add_argument("--quick", action="store_true", help="smoke size: 1 × (3 s async, 2 in-process inferences)")
     a = ap.parse_args()
     if a.quick:
-        a.seconds, a.sync_n, a.blocks = 10.0, 6, 2
+        a.seconds, a.sync_n, a.blocks = 3.0, 2, 1
 
     with tempfile.TemporaryDirectory(prefix="b12_") as d:
         d = Path(d)

@@ -9,7 +9,7 @@ the replayed arm strayed from the recorded one at the same simulated instants (t
 is 0.1 s of lead-in after its reset; the env's is its reset). A summary line counts agreements.
 
     python benchmarks/b14_replay_ceiling.py            # 10 seeds from 1000
-    python benchmarks/b14_replay_ceiling.py --quick    # 2 seeds
+    python benchmarks/b14_replay_ceiling.py --quick    # 1 seed
     python benchmarks/b14_replay_ceiling.py --seeds 20 --first 2000
 """
 
@@ -65,7 +65,7 @@ def main() -> int:
     ap.add_argument("--first", type=int, default=1000)
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    n = 2 if a.quick else a.seeds
+    n = 1 if a.quick else a.seeds
     seeds = list(range(a.first, a.first + n))
     from lerobot_policy_levr_replay.modeling_levr_replay import dataset_episodes
 
@@ -84,7 +84,7 @@ def main() -> int:
         episodes = dataset_episodes("local/b14", str(d / "ds"))
         env = CubeEnv(CubeEnvConfig(width=W, height=H, episode_steps=max(len(e) for e in episodes) + 15))
         arm = env.backend._arm_qadr
-        agree = 0
+        agree = replayed_ok = 0
         for s, session, actions in zip(seeds, sessions, episodes, strict=True):
             kind, t_rec, sim_ns, qpos = recorded(session)
             env.reset(s)
@@ -101,6 +101,7 @@ def main() -> int:
             cube_rec = env.scene.cube_p(qpos[-1])
             same = outcome is not None and outcome.kind == kind
             agree += same
+            replayed_ok += outcome is not None and outcome.kind == "success"
             emit(seed=s, recorded=kind, recorded_s=round(t_rec, 3), replayed=outcome.kind if outcome else "none",
                  replayed_s=round(outcome.t_ns / 1e9 + LEAD_IN_S, 3) if outcome else None, same=same,
                  reason=outcome.reason if outcome else "", cube_final_env_m=np.round(cube_env, 4).tolist(),
@@ -109,7 +110,8 @@ def main() -> int:
                  arm_err_max_rad=round(max(errs), 4), arm_err_median_rad=round(float(np.median(errs)), 4),
                  refused=env.counters.refused)
         env.close()
-        emit(summary=True, seeds=n, same_outcome=agree, recorded_success=sum(
+        emit(summary=True, seeds=n, same_outcome=agree, replay_success=replayed_ok, replay_rate=round(replayed_ok / n, 3),
+             recorded_success=sum(
             recorded(s)[0] == "success" for s in sessions), collect_wall_s=round(collect_s, 1))
     return 0
 

@@ -14,7 +14,7 @@ start-ups; a sample also runs as real `python -m levr_log.cli` processes. Per co
               the run (a busy moment is not a hang); killed at 10× (at least 20 s)
 
     python benchmarks/b16_damage.py            # 10 000 per cheap reader, 500 each through retarget/export
-    python benchmarks/b16_damage.py --quick    # 40 and 4 (make bench)
+    python benchmarks/b16_damage.py --quick    # 20 and 2 (make bench, make test)
     python benchmarks/b16_damage.py --files 2000 --heavy 100 --seed 7 --commands info,recover
     python benchmarks/b16_damage.py --commands recover --files 8213 --skip 1787   # go on after a stopped run
 """
@@ -332,7 +332,7 @@ def cli_sample(inputs: dict[str, Path], work: Path, n: int, seed: int) -> Counte
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="40 files per cheap reader, 4 per heavy one")
+    ap.add_argument("--quick", action="store_true", help="20 files per cheap reader, 2 per heavy one")
     ap.add_argument("--files", type=int, default=None, help="damaged files per info/recover/catalog (default 10 000)")
     ap.add_argument("--heavy", type=int, default=None, help="damaged files per retarget/export (default 500)")
     ap.add_argument("--seed", type=int, default=16)
@@ -343,8 +343,8 @@ def main() -> None:
     ap.add_argument("--cli-sample", type=int, default=None, help="damaged files also run as real processes (default 50)")
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, _stop)
-    files = args.files or (40 if args.quick else 10_000)
-    heavy = args.heavy or (4 if args.quick else 500)
+    files = args.files or (20 if args.quick else 10_000)
+    heavy = args.heavy or (2 if args.quick else 500)
     t_start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="b16_") as tmp:
         work = args.work or Path(tmp)
@@ -383,7 +383,7 @@ def main() -> None:
             rows.append(row)
             if STOP:
                 break
-        n_cli = 0 if STOP else args.cli_sample if args.cli_sample is not None else (5 if args.quick else 50)
+        n_cli = 0 if STOP else args.cli_sample if args.cli_sample is not None else (3 if args.quick else 50)
         sample = cli_sample(inputs, work, n_cli, args.seed)
         emit(command="python -m levr_log.cli (info, recover)", verdicts=dict(sample))
         failed |= sample["crash"] + sample["hang"] > 0

@@ -79,15 +79,16 @@ def child_baseline(sessions: list[Path], root: Path) -> int:
 
     from levr_log.export.episodes import windows
     from levr_log.export.plan import Rules, plan_episode
-    from levr_log.export.presets import PRESETS
+    from levr_log.export.presets import preset as make_preset
     from levr_log.export.streams import load_session
     from levr_log.log import LogFile
 
-    preset, rules = PRESETS["levr"], Rules()
+    rules = Rules()
     ds = None
     frames = 0
     for path in sessions:
         s = load_session(path)
+        preset = make_preset("levr", s.robot)
         sides = preset.tracking_sides(tuple(sorted(s.tracking)))
         if ds is None:
             feats = preset.features({c: (ci.height, ci.width) for c, ci in s.cameras.items()}, sides)

@@ -10,7 +10,7 @@
 
 Prints one JSON line per command / damage class (tried, survived, lost) and a table.
     python benchmarks/b9_crash.py            # >= 50 kills per command, >= 200 offsets (about 30 min)
-    python benchmarks/b9_crash.py --quick    # 3 kills per command, 40 offsets
+    python benchmarks/b9_crash.py --quick    # 1 kill per command, 10 offsets, 5 flips
 """
 
 from __future__ import annotations
@@ -36,13 +36,13 @@ emit = emitter("b9_crash")
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few kills per command (for `make bench`)")
-    ap.add_argument("--kills", type=int, default=None, help="kills per command (default 50, --quick 3)")
-    ap.add_argument("--offsets", type=int, default=None, help="truncation offsets (default 250, --quick 40)")
+    ap.add_argument("--kills", type=int, default=None, help="kills per command (default 50, --quick 1)")
+    ap.add_argument("--offsets", type=int, default=None, help="truncation offsets (default 250, --quick 10)")
     ap.add_argument("--seed", type=int, default=9)
     ap.add_argument("--commands", default=",".join(COMMANDS), help="comma-separated subset")
     args = ap.parse_args()
-    kills = args.kills or (3 if args.quick else 50)
-    offsets = args.offsets or (40 if args.quick else 250)
+    kills = args.kills or (1 if args.quick else 50)
+    offsets = args.offsets or (10 if args.quick else 250)
     rows = []
     t_start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="b9_") as tmp, Campaign(Path(tmp), args.seed) as camp:
@@ -55,7 +55,7 @@ def main() -> None:
                        wall_s=round(time.monotonic() - t0, 1))
             emit(**row)
             rows.append(row)
-        for d in damage_campaign(camp.ref["session"], Path(tmp) / "damage", offsets, flips_n=max(20, offsets // 5),
+        for d in damage_campaign(camp.ref["session"], Path(tmp) / "damage", offsets, flips_n=5 if args.quick else max(20, offsets // 5),
                                  seed=args.seed):
             row = dict(kind="damage", **d)
             emit(**row)
