@@ -17,7 +17,7 @@ corpus of 10 000 sessions.
 
 One JSON line per result on stdout.
     python benchmarks/b13_ray.py            # 8 sessions × 2 s
-    python benchmarks/b13_ray.py --quick    # 2 sessions × 1 s, merge at 4 shards
+    python benchmarks/b13_ray.py --quick    # 2 sessions × 1 s, no merge study
     python benchmarks/b13_ray.py --sessions 8 --seconds 10 --shards ""   # sessions/h only, longer sessions
 """
 
@@ -189,7 +189,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     n, secs = (2, 1.0) if a.quick else (a.sessions, a.seconds)
-    counts = [2, 4] if a.quick else [int(x) for x in a.shards.split(",") if x]
+    counts = [] if a.quick else [int(x) for x in a.shards.split(",") if x]
     from tests.fixtures.ray_cluster import RayCluster
 
     work = Path(tempfile.mkdtemp(prefix="b13_"))

@@ -16,7 +16,7 @@ Every figure is one JSON line; the last one gives the rates and their ratios.
 
     python benchmarks/b15_policy.py                        # 50 demos, 60 min of ACT, 20 held-out seeds
     python benchmarks/b15_policy.py --policy diffusion     # the same loop with Diffusion Policy
-    python benchmarks/b15_policy.py --quick                # smoke: 2 demos, 2 steps, 1 short episode
+    python benchmarks/b15_policy.py --quick                # smoke: 1 demo, 2 steps, 1 short episode
     python benchmarks/b15_policy.py --keep runs/b15        # keep demos, dataset, checkpoints and logs
 """
 
@@ -130,7 +130,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     if a.quick:
-        a.demos, a.held_out, a.episode_steps, a.workers, a.no_ceiling = 2, 1, 20, 2, True
+        a.demos, a.held_out, a.episode_steps, a.workers, a.no_ceiling = 1, 1, 20, 1, True
     work = a.keep or Path(tempfile.mkdtemp(prefix="b15_"))
     work.mkdir(parents=True, exist_ok=True)
     try:

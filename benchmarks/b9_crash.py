@@ -10,7 +10,7 @@
 
 Prints one JSON line per command / damage class (tried, survived, lost) and a table.
     python benchmarks/b9_crash.py            # >= 50 kills per command, >= 200 offsets (about 30 min)
-    python benchmarks/b9_crash.py --quick    # 1 kill per command, 10 offsets, 5 flips
+    python benchmarks/b9_crash.py --quick    # 2 s sessions, 1 kill per command, 10 offsets, 5 flips
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def main() -> None:
     offsets = args.offsets or (10 if args.quick else 250)
     rows = []
     t_start = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="b9_") as tmp, Campaign(Path(tmp), args.seed) as camp:
+    with tempfile.TemporaryDirectory(prefix="b9_") as tmp, Campaign(Path(tmp), args.seed, session_s=2.0 if args.quick else 4.0) as camp:
         camp.prepare()
         for command in args.commands.split(","):
             t0 = time.monotonic()
