@@ -39,10 +39,11 @@ REPO = "bench/b15_cube_state"
 NORMALISE_ENV = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}'
 POLICY_ARGS = {
     # A short CPU run: a higher learning rate than ACT's 1e-5, chunks of one second re-planned
-    # every third of one, a model small enough to take tens of thousands of steps in an hour.
+    # every third of one, and a small model (1.1 M parameters): at 7.4 M (d=256, 4 layers) a step of
+    # 32 took 0.7 s here, and data loading (~10 ms an item) is the other half of a step.
     "act": ["--policy.type=act", "--policy.optimizer_lr=1e-4", "--policy.chunk_size=30", "--policy.n_action_steps=10",
-            "--policy.dim_model=256", "--policy.n_heads=8", "--policy.dim_feedforward=1024",
-            "--policy.n_encoder_layers=4", "--policy.n_decoder_layers=1"],
+            "--policy.dim_model=128", "--policy.n_heads=4", "--policy.dim_feedforward=512",
+            "--policy.n_encoder_layers=2", "--policy.n_vae_encoder_layers=2", "--policy.n_decoder_layers=1"],
     "diffusion": ["--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16",
                   "--policy.n_action_steps=8", "--policy.down_dims=[128,256,512]"],
 }
@@ -79,7 +80,7 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
     if quick:
         args += [*QUICK_ACT, "--steps=2", "--batch_size=2", "--save_freq=2"]
     else:
-        args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=32", "--save_freq=2000", "--log_freq=200"]
+        args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", "--log_freq=100"]
     t0 = time.monotonic()
     with open(log, "w") as f:
         p = subprocess.Popen([str(a) for a in args], stdout=f, stderr=subprocess.STDOUT, cwd=log.parent,
