@@ -34,6 +34,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from benchmarks._common import emitter  # noqa: E402
+
 BIN = Path(sys.executable).parent
 REPO = "bench/b15_cube_state"
 NORMALISE_ENV = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}'
@@ -47,13 +50,10 @@ POLICY_ARGS = {
     "diffusion": ["--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16",
                   "--policy.n_action_steps=8", "--policy.down_dims=[128,256,512]"],
 }
+emit = emitter("b15_policy")
 QUICK_ACT = ["--policy.type=act", "--policy.chunk_size=10", "--policy.n_action_steps=10", "--policy.dim_model=32",
              "--policy.n_heads=2", "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1",
              "--policy.n_decoder_layers=1", "--policy.latent_dim=8"]
-
-
-def emit(**kv) -> None:
-    print(json.dumps({"bench": "b15_policy", **kv}), flush=True)
 
 
 def run(args: list, log: Path, timeout_s: float | None = None) -> str:

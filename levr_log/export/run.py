@@ -273,14 +273,14 @@ def _scan_one(args) -> SessionScan:
         renderable = topics.SIM_STATE in lf.topics and RENDER_METADATA in lf.metadata() and not any(
             t.startswith("/camera/") for t in lf.topics)
     kinds = [derived_kind(d) for d in derived]
+    if req.state_only:  # its camera files are not read, and nothing is rendered
+        derived = tuple(d for d, k in zip(derived, kinds, strict=True) if k != "cameras")
     if req.actions == "retarget" and "retarget" not in kinds and not has_retarget and req.params:
         from levr_log.export.retarget_bridge import retarget_to_file
 
         derived = (*derived, retarget_to_file(session, req.params,
                                               partial / "derived" / f"{index:04d}-{session.stem}.retarget.mcap"))
-    if req.state_only:
-        derived = tuple(d for d in derived if derived_kind(d) != "cameras")
-    elif renderable and "cameras" not in kinds:
+    if renderable and "cameras" not in kinds and not req.state_only:
         from levr_log.render.session import render_to_file
 
         derived = (*derived, render_to_file(session, partial / "derived" / f"{index:04d}-{session.stem}.cameras.mcap"))

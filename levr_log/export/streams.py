@@ -255,8 +255,8 @@ def load_session(
     cam_first: dict[str, object] = {}
     cam_file: dict[str, Path] = {}
     sim_rows: list[tuple[int, int, int, int]] = []  # (tick, sim, device, host) per /sim/state sample
-    qpos_rows: list = []  # the scene's qpos per sample, when the cube's pose is wanted
-    scene_xml: str | None = None
+    cube_rows: list[list[float]] = []  # the cube's pose per sample, when it is wanted
+    cube_qadr = -1
     events: list[tuple[int, int, str]] = []
     derived_meta: list[dict[str, dict[str, str]]] = []
     start_ns = end_ns = 0
@@ -277,8 +277,7 @@ def load_session(
                 metadata = lf.metadata()
                 start_ns, end_ns = lf.start_ns, lf.end_ns
                 if environment_state:
-                    data = lf.attachment(SCENE_ATTACHMENT)
-                    scene_xml = data.decode("utf-8", "replace") if data is not None else None
+                    cube_qadr = _cube_qadr(path, lf.attachment(SCENE_ATTACHMENT))
             arm_act.file = hand_act.file = file
             for m in lf.messages(log_time_order=False):  # file order: every series is sorted below
                 topic = m.topic
@@ -304,7 +303,7 @@ def load_session(
                     s_ = m.msg
                     sim_rows.append((s_.tick, s_.sim_time_ns, s_.device_time_ns, m.publish_time_ns))
                     if environment_state:
-                        qpos_rows.append(s_.qpos)
+                        cube_rows.append(list(s_.qpos[cube_qadr : cube_qadr + 7]))
                 elif topic == topics.ROBOT_ARM_STATE:
                     arm_state.add(m.publish_time_ns, m.msg)
                 elif topic == topics.ROBOT_HAND_STATE:
@@ -321,7 +320,7 @@ def load_session(
                             R = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
                             calibration = (R, np.array([t.x, t.y, t.z], np.float64))
     sim = _sim_timeline(sim_rows)
-    cube = _cube_poses(path, scene_xml, sim_rows, qpos_rows) if environment_state else None
+    cube = _cube_poses(path, sim_rows, cube_rows) if environment_state else None
     cameras = {}
     for name in sorted(cam_times):
         t = np.asarray(cam_times[name], np.int64)
@@ -355,25 +354,30 @@ def load_session(
     )
 
 
-def _cube_poses(path: Path, scene_xml: str | None, sim_rows: list, qpos_rows: list) -> tuple[np.ndarray, np.ndarray]:
-    """The cube's free-joint pose at every sim-state sample, sorted by simulated time."""
-    if not sim_rows or scene_xml is None:
-        raise UserError(f"{path.name} is not a sim session with its scene (no /sim/state or no {SCENE_ATTACHMENT}): "
-                        "the environment state is the simulated cube's pose")
-    from levr_log.render.renderer import load_scene
-    from levr_log.robot.backends.sim.task import CubeScene
+_NOT_SIM = "is not a sim session with its scene: the environment state is the simulated cube's pose"
 
-    try:
-        qadr = CubeScene.of(load_scene(scene_xml, where=f"{path.name}: {SCENE_ATTACHMENT}")).cube_qadr
-    except KeyError as e:
-        raise UserError(f"{path.name}'s scene has no {e.args[0]}: the environment state is the orange-cube task's") from None
-    width = {len(q) for q in qpos_rows}
-    if len(width) != 1 or next(iter(width)) < qadr + 7:
+
+def _cube_qadr(path: Path, scene_xml: bytes | None) -> int:
+    """Where the session's scene keeps the cube's free joint in qpos, or a UserError."""
+    from levr_log.robot.backends.sim.task import scene_of
+
+    if scene_xml is None:
+        raise UserError(f"{path.name} {_NOT_SIM} (it has no {SCENE_ATTACHMENT})")
+    scene = scene_of(scene_xml.decode("utf-8", "replace"))
+    if scene is None:
+        raise UserError(f"{path.name}'s scene has no orange-cube task: the environment state is that task's cube pose")
+    return scene.cube_qadr
+
+
+def _cube_poses(path: Path, sim_rows: list, cube_rows: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """The cube's free-joint pose at every sim-state sample, sorted by simulated time."""
+    if not sim_rows:
+        raise UserError(f"{path.name} {_NOT_SIM} (it has no {topics.SIM_STATE})")
+    if any(len(r) != 7 for r in cube_rows):
         raise UserError(f"{path.name}: /sim/state qpos does not fit its scene (the cube's pose is not in it)")
     t = np.asarray([r[1] for r in sim_rows], np.int64)
-    pose = np.asarray([list(q[qadr : qadr + 7]) for q in qpos_rows], np.float64)
     order = np.argsort(t, kind="stable")
-    return t[order], pose[order]
+    return t[order], np.asarray(cube_rows, np.float64)[order]
 
 
 def _same_embodiment(derived: Path, robot: Robot, session: Path) -> None:

@@ -4,22 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import mujoco
 from google.protobuf.message import Message
 
 from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
-from levr_log.robot.backends.sim.task import SUCCESS, CubeScene, OutcomeWatch
+from levr_log.robot.backends.sim.task import SUCCESS, CubeScene, OutcomeWatch, scene_of
 
 Tap = Callable[[str, Message, int], None]
-
-
-def scene_of(scene_xml: str) -> CubeScene | None:
-    """The cube task of a sim server's scene, or None when its scene has none (a user's own)."""
-    try:
-        return CubeScene.of(mujoco.MjModel.from_xml_string(scene_xml))
-    except (KeyError, ValueError):
-        return None
 
 
 class OutcomeTap:
@@ -40,3 +31,6 @@ class OutcomeTap:
                 self.put(topics.SESSION_EVENTS, pb.SessionEvent(kind=kind, text=out.reason, source="sim"), mono_ns)
         if self.tap is not None:
             self.tap(topic, msg, mono_ns)
+
+
+__all__ = ["OutcomeTap", "scene_of"]

@@ -109,10 +109,9 @@ def test_state_only_export_with_the_cube_pose_renders_nothing_and_matches_the_si
     sim_ns, host_ns = s.sim.frames(30.0)
     k0 = int(np.searchsorted(host_ns, read_provenance(root)["episodes"][0]["t0_ns"]))
     with LogFile(late) as lf:
-        from levr_log.render.session import session_scene as scene_of_file
-        from levr_log.robot.backends.sim.task import CubeScene
+        from levr_log.robot.backends.sim.task import scene_of
 
-        qadr = CubeScene.of(load_scene(scene_of_file(lf))).cube_qadr
+        qadr = scene_of(session_scene(lf)).cube_qadr
         states = {m.msg.sim_time_ns: np.asarray(m.msg.qpos) for m in lf.messages([topics.SIM_STATE])}
     env = np.stack([ds[k]["observation.environment_state"].numpy() for k in range(0, len(ds), 7)])
     want = np.stack([states[int(sim_ns[k0 + k])][qadr : qadr + 7] for k in range(0, len(ds), 7)]).astype(np.float32)

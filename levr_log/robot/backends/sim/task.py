@@ -93,6 +93,14 @@ class CubeScene:
         return off and p_cube[2] < self.table_z
 
 
+def scene_of(scene_xml: str) -> CubeScene | None:
+    """The cube task of a scene's MJCF, or None when the scene has none (a user's own)."""
+    try:
+        return CubeScene.of(mujoco.MjModel.from_xml_string(scene_xml))
+    except (KeyError, ValueError):
+        return None
+
+
 def cube_start(scene: CubeScene, seed: int, spread_m: float = SPREAD_M, yaw_deg: float = YAW_DEG) -> np.ndarray:
     """The cube's randomised start (7,) for `seed`: x, y uniform in ±spread around the scene's,
     yaw uniform in ±yaw_deg, resting on the table. Same seed → same pose, on every machine."""
