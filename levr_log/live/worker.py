@@ -15,6 +15,7 @@ Fail closed: if the process dies, every step in flight and every later one comes
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -55,6 +56,11 @@ class InlineRetarget:
 
 def _serve(conn, params_yaml: str, robot_yaml: str, robot_label: str) -> None:
     """The child: build the pipeline, then step whatever arrives until told to stop."""
+    # Ctrl-C reaches the terminal's whole foreground group, and a supervisor's SIGTERM often the
+    # whole process group: the parent turns either into a clean stop that takes this process's
+    # backlog, so it must outlive them. It ends when told to, or when the parent's pipe closes.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     from levr_log.embodiment import parse_embodiment
     from levr_log.retarget.params import parse_params
 
@@ -79,7 +85,10 @@ def _serve(conn, params_yaml: str, robot_yaml: str, robot_label: str) -> None:
         except Exception as e:  # noqa: BLE001 — the parent fails the frame closed
             outputs, error = [], f"{type(e).__name__}: {e}"
         done_ns = time.monotonic_ns()
-        conn.send((seq, [(t, type(m).__name__, m.SerializeToString()) for t, m in outputs], done_ns, error))
+        try:
+            conn.send((seq, [(t, type(m).__name__, m.SerializeToString()) for t, m in outputs], done_ns, error))
+        except (BrokenPipeError, OSError):
+            return  # the parent is gone
 
 
 class RetargetProcess:

@@ -1,13 +1,21 @@
 """Closing teleop takes the whole retargeting backlog a busy machine built up (the demo's export
 refused a session whose last 4 s of frames were dropped after a fixed 5 s wait), and still gives up
-on a process that stopped answering."""
+on a process that stopped answering; the signals that stop teleop do not kill the process that holds
+the backlog (CI's demo lost its last 2 s of frames that way)."""
 
 from __future__ import annotations
 
+import os
+import signal
 import threading
 import time
 
+from levr_log.capture.sim_quest.motion import orange_cube
+from levr_log.embodiment import load_embodiment
 from levr_log.live.worker import RetargetProcess
+from levr_log.log import topics
+from levr_log.retarget import RetargetPipeline, load_params
+from tests.fixtures.sessions import hand_msg
 
 
 def backlog(n: int) -> RetargetProcess:
@@ -48,3 +56,27 @@ def test_a_process_that_stops_answering_costs_only_the_timeout():
     assert w.drain(timeout_s=0.5) is False
     assert len(w._pending) == 7 and time.monotonic() - t0 < 30  # bounded (generously: a busy machine)
     t.join()
+
+
+def test_the_retargeting_process_outlives_the_signals_that_stop_teleop():
+    """Ctrl-C goes to the terminal's whole foreground group and `levr demo` sends SIGTERM to
+    teleop's group: both reach the child too. It must go on answering, so that teleop's clean stop
+    can take its backlog (the child that died of them failed every frame still in it)."""
+    results: list[tuple[object, list[str], str | None]] = []
+    came = threading.Event()
+
+    def on_result(ctx, outputs, retargeted_ns, error) -> None:
+        results.append((ctx, [t for t, _ in outputs], error))
+        came.set()
+
+    w = RetargetProcess(RetargetPipeline(load_params(), load_embodiment()), on_result)
+    try:
+        os.kill(w.pid, signal.SIGINT)
+        os.kill(w.pid, signal.SIGTERM)
+        w.submit(topics.VR_RIGHT_HAND, hand_msg(orange_cube().frame(0.5, "right")), 1_000_000_000, "frame")
+        assert came.wait(120), "no result came back"
+        assert results == [("frame", [topics.RETARGET_ARM, topics.RETARGET_HAND], None)]
+        assert w.drain(timeout_s=10.0) and w._proc.is_alive()
+    finally:
+        w.close()
+    assert not w._proc.is_alive()  # and told to stop, it does
