@@ -88,6 +88,7 @@ class Teleop:
         self._sending = False
         self._cv = threading.Condition()
         self._closing = False
+        self._stopped = False  # close() began: later frames are recorded, not retargeted
         self._sender: threading.Thread | None = None
         self._arm_state: tuple[int, pb.JointState] | None = None  # (mono_ns, msg) from the state stream
         self.now_ns = clock
@@ -112,11 +113,17 @@ class Teleop:
         if topic not in (topics.VR_RIGHT_HAND, topics.VR_LEFT_HAND) or self.recorder is None:
             return
         with self._lock:
+            if self._stopped:
+                # The operator asked to stop and the episode ends at the frames before; the headset
+                # streams on until the capture closes, and these are only recorded.
+                self.counters["after_stop"] += 1
+                return
             self._frame(topic, msg, mono_ns)
 
     def close(self) -> None:
         """Take the results of the frames still being retargeted, then stop sending (the sender
-        finishes the command in flight). Idempotent."""
+        finishes the command in flight); frames that come later are only recorded. Idempotent."""
+        self._stopped = True
         self._retarget.drain()  # any still out after its timeout come back as errors on close
         with self._cv:
             self.send = False

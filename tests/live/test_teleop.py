@@ -266,6 +266,29 @@ def test_retargeting_process_dying_holds_the_robot_and_keeps_recording(tmp_path,
     assert max(m.recv_mono_ns for _, m in read(run.out, topics.ROBOT_ARM_COMMAND)) <= last_before
 
 
+def test_frames_after_the_stop_are_recorded_not_failed(tmp_path, sim_server):
+    """An operator stops with the headset still streaming: the frames before the stop are all
+    retargeted (the backlog is taken whole), the ones after are only recorded, and nothing counts as
+    a failure (CI's demo logged every later frame as "retarget: closed", 123 frames not sent)."""
+    def stop_at(k, teleop):
+        if k == 60:
+            after_frame(teleop, k)
+            teleop.capture.config.duration_s = 0.0  # the capture stops at its next look; streaming goes on
+
+    run = run_live(tmp_path / "stop.mcap", sim_server.port, orange_cube(), seconds=4.0, on_update=stop_at,
+                   stop_when_streamed=False)
+    c = run.summary.counters
+    assert not any(k.startswith("failed/") for k in c), c
+    assert not [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
+    frames = read(run.out, topics.VR_RIGHT_HAND)
+    retargeted = read(run.out, topics.RETARGET_ARM)
+    assert 60 < len(retargeted) == c["offered"] < len(frames) < 280  # stopped mid-stream
+    assert c["after_stop"] > 0
+    assert retargeted[-1][0] == frames[len(retargeted) - 1][0]  # the frames before the stop, all of them
+    end = [t for t, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.EPISODE_END]
+    assert len(end) == 1 and end[0] >= retargeted[-1][0]
+
+
 def test_teleop_without_a_robot_is_one_sentence(tmp_path):
     port = free_port()
     r = subprocess.run([*LEVR, "teleop", "--out", str(tmp_path / "x.mcap"), "--robot", f"127.0.0.1:{port}",
