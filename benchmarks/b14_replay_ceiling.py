@@ -108,7 +108,7 @@ def main() -> int:
                  cube_final_recorded_m=np.round(cube_rec, 4).tolist(),
                  cube_distance_m=round(float(np.linalg.norm(cube_env - cube_rec)), 4),
                  arm_err_max_rad=round(max(errs), 4), arm_err_median_rad=round(float(np.median(errs)), 4),
-                 refused=env.counters.refused)
+                 refused=env.counters.refused, clipped=env.counters.clipped)
         env.close()
         emit(summary=True, seeds=n, same_outcome=agree, replay_success=replayed_ok, replay_rate=round(replayed_ok / n, 3),
              recorded_success=sum(

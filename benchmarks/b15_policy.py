@@ -163,6 +163,9 @@ def main() -> int:
         wins = [e["seed"] for e in episodes if e["outcome"] == "success"]
         emit(metric="evaluation", policy=a.policy, seeds=f"1000..{999 + a.held_out}", succeeded=len(wins),
              of=len(episodes), wall_s=round(time.monotonic() - t0, 1),
+             refused_actions=sum(e["refused_actions"] for e in episodes),
+             clipped_actions=sum(e["clipped_actions"] for e in episodes),
+             max_clip_rad=max(e["max_clip_rad"] for e in episodes),
              failed={e["seed"]: e["reason"] for e in episodes if e["outcome"] != "success"})
         ceiling = None
         if not a.no_ceiling:

@@ -1,12 +1,15 @@
 """The orange-cube task as a step-by-step environment: what a policy sees and what its actions do.
 
 One `step` is one frame of the exported dataset: the action (the embodiment's arm + end-effector
-joint targets, the `levr` preset's `action`) goes through the same limit check as `levr serve-robot`
-and the 1 kHz Ruckig-smoothed control loop steps MuJoCo up to the next 1/fps instant of simulated
-time — the instants the export's grid of a sim session uses (levr_log/render/timeline.py), so step k
-ends where dataset frame k+1 was drawn. An action the robot server would refuse (wrong length, not
-finite, outside the joint limits) is refused here too: the loop keeps its previous target (the arm
-holds), never zeros, and the refusal is counted. The observation is the `levr` preset's
+joint targets, the `levr` preset's `action`) is taken as levr's LeRobot robot (plugins/
+lerobot_robot_levr) sends a policy's action to `levr serve-robot`, and the 1 kHz Ruckig-smoothed
+control loop steps MuJoCo up to the next 1/fps instant of simulated time — the instants the export's
+grid of a sim session uses (levr_log/render/timeline.py), so step k ends where dataset frame k+1 was
+drawn. An action of the wrong length or with a value that is not finite is refused: the loop keeps
+its previous target (the arm holds), never zeros, and the refusal is counted. A value outside the
+joint limits is clipped to them and counted, as the robot plugin does: demonstrations hold fingers
+on their limits, and a regressed action lands a few mrad either side (refusing those held the arm
+for most of an ACT rollout). The observation is the `levr` preset's
 `observation.state` and the scene's cameras drawn by levr's renderer from the sim state, at the
 dataset's size (none with `cameras=False`), and with `environment_state=True` the cube's pose, as
 `levr export --state-only --environment-state` writes them. `OutcomeWatch` decides the episode on
@@ -23,7 +26,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from levr_log.embodiment import DEFAULT, Robot, load_embodiment
-from levr_log.embodiment.limits import OutOfLimits
 from levr_log.export.presets import ENV_STATE_NAMES, preset
 from levr_log.render.renderer import SceneRenderer, load_scene
 from levr_log.render.timeline import frame_sim_ns
@@ -61,6 +63,8 @@ class Counters:
     steps: int = 0
     refused: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
+    clipped: int = 0  # actions with a value outside the joint limits, clipped to them
+    max_clip_rad: float = 0.0  # the farthest such value was outside its limit
 
 
 class CubeEnv:
@@ -160,18 +164,20 @@ class CubeEnv:
         return (end_ns - self.period_ns // 2) / 1e9
 
     def _submit(self, action: object) -> str | None:
-        """The action to the loop as `serve-robot` would take it, or why it was refused."""
+        """The action to the loop as the robot plugin sends it to `serve-robot`, or why it was refused."""
         assert self.loop is not None
         try:
             a = checked(action, self.action_dim, "action")
-            arm, _ = self.arm_limits.check(a[: self.arm_dof], False)
-            hand = self.hand_limits.check(a[self.arm_dof :], False)[0] if self.ee_dof else None
-        except (InvalidTarget, OutOfLimits) as e:
-            reason = str(e).split(":")[0] if isinstance(e, OutOfLimits) else "invalid"
+        except InvalidTarget as e:
             self.counters.refused += 1
-            self.counters.reasons[reason] = self.counters.reasons.get(reason, 0) + 1
+            self.counters.reasons["invalid"] = self.counters.reasons.get("invalid", 0) + 1
             return str(e)
-        self.loop.submit(1, arm, hand)
+        q = np.clip(a, self.action_low, self.action_high)
+        outside = float(np.abs(q - a).max())
+        if outside > 0.0:
+            self.counters.clipped += 1
+            self.counters.max_clip_rad = max(self.counters.max_clip_rad, outside)
+        self.loop.submit(1, q[: self.arm_dof], q[self.arm_dof :] if self.ee_dof else None)
         return None
 
     def _sim_ns(self, tick: Tick) -> int:

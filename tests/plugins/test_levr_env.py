@@ -161,9 +161,10 @@ def test_same_seed_same_start_as_the_recorded_session(demos):
         vec.close()
 
 
-def test_a_refused_action_holds_the_previous_target(demos):
-    """Out of limits or not finite: refused and counted, and the robot does exactly what it does
-    when the previous target is sent again — never a move to zeros."""
+def test_a_refused_action_holds_and_one_outside_the_limits_is_clipped(demos):
+    """Not finite: refused and counted, and the robot does exactly what it does when the previous
+    target is sent again — never a move to zeros. Outside a joint limit: clipped to it, as levr's
+    LeRobot robot sends a policy's action, and counted with how far out it was."""
     _, vec_a = make_env()
     _, vec_b = make_env()
     try:
@@ -175,20 +176,27 @@ def test_a_refused_action_holds_the_previous_target(demos):
         target[3] += 0.15
         for env in (a, b):
             env.step(target)
-        over = target.copy()
-        over[1] = a.action_space.high[1] + 0.1
         nan = target.copy()
         nan[8] = np.nan
-        for bad in (over, nan):
-            oa, _, _, _, info = a.step(bad)
-            ob, _, _, _, _ = b.step(target)
-            assert np.array_equal(oa["agent_pos"], ob["agent_pos"])
-        assert info["refused_actions"] == 2
-        assert a.unwrapped.core.counters.reasons == {"out of limits": 1, "invalid": 1}
-        # Still moving towards the target, far from zeros.
-        q = oa["agent_pos"][:7]
+        oa, _, _, _, info = a.step(nan)
+        ob, _, _, _, _ = b.step(target)
+        assert np.array_equal(oa["agent_pos"], ob["agent_pos"])
+        assert info["refused_actions"] == 1 and info["clipped_actions"] == 0
+        assert a.unwrapped.core.counters.reasons == {"invalid": 1}
+        q = oa["agent_pos"][:7]  # still moving towards the target, far from zeros
         assert abs(q[3] - target[3]) < abs(obs["agent_pos"][3] - target[3])
         assert np.abs(q).max() > 1.0
+        at_limit = target.copy()
+        at_limit[1] = a.action_space.high[1]
+        at_limit[10] = a.action_space.low[10]
+        over = at_limit.copy()
+        over[1] += 0.1
+        over[10] -= 0.004
+        oa, _, _, _, info = a.step(over)
+        ob, _, _, _, _ = b.step(at_limit)
+        assert np.array_equal(oa["agent_pos"], ob["agent_pos"])
+        assert info["refused_actions"] == 1 and info["clipped_actions"] == 1
+        assert abs(a.unwrapped.core.counters.max_clip_rad - 0.1) < 1e-6  # the action space is float32
     finally:
         vec_a.close()
         vec_b.close()
@@ -216,7 +224,8 @@ def test_lerobot_eval_replay_reproduces_the_recorded_outcomes(demos):
     assert [e["outcome"] for e in episodes] == [kind for kind, _ in recorded]
     assert successes == [kind == "success" for kind, _ in recorded]
     assert info["overall"]["pc_success"] == 100.0 * np.mean(successes)
-    assert all(e["refused_actions"] == 0 for e in episodes)  # the recorded actions were all accepted
+    # The recorded actions were all accepted as they are: none refused, none outside a limit.
+    assert all(e["refused_actions"] == 0 and e["clipped_actions"] == 0 for e in episodes)
     scene = SimBackend().cube_scene()
     for e, (_, qpos) in zip(episodes, recorded, strict=True):  # how close the replay came, for the log
         print(f"seed {e['seed']}: {e['outcome']} ({e['reason']}); cube final {np.round(e['cube_final_m'], 4)} m, "
@@ -242,8 +251,8 @@ def test_lerobot_eval_runs_a_trained_act_to_the_end(demos):
     assert 0.0 <= info["overall"]["pc_success"] <= 100.0
     (episode,) = [json.loads(line) for line in log.read_text().splitlines()]
     assert episode["seed"] == SEED and episode["steps"] == 20
-    # An untrained policy's targets may leave the joint limits: refused and held, never a crash.
-    assert 0 <= episode["refused_actions"] <= 20
+    # An untrained policy's targets may leave the joint limits: clipped to them, never a crash.
+    assert episode["refused_actions"] == 0 and 0 <= episode["clipped_actions"] <= 20
 
 
 def test_state_only_path_with_the_cube_pose_trains_and_evaluates(demos):

@@ -66,6 +66,7 @@ class LevrCubeGymEnv(gym.Env):
         info = {
             "is_success": success,
             "refused_actions": self.core.counters.refused,
+            "clipped_actions": self.core.counters.clipped,
             "sim_time_s": self.core.backend.sim_time_ns() / 1e9,
         }
         if r.outcome is not None:
@@ -80,6 +81,7 @@ class LevrCubeGymEnv(gym.Env):
         line = {"seed": core.seed, "outcome": r.outcome.kind, "reason": r.outcome.reason,
                 "outcome_s": round(r.outcome.t_ns / 1e9, 6), "steps": core.counters.steps,
                 "refused_actions": core.counters.refused, "refused_by_reason": core.counters.reasons,
+                "clipped_actions": core.counters.clipped, "max_clip_rad": round(core.counters.max_clip_rad, 6),
                 "cube_final_m": [round(float(v), 6) for v in core.scene.cube_p(core.backend.data.qpos)],
                 "arm_q_final": [round(float(v), 6) for v in r.state[: core.arm_dof]]}
         self._episode_log.parent.mkdir(parents=True, exist_ok=True)
