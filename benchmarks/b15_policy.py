@@ -56,10 +56,16 @@ QUICK_ACT = ["--policy.type=act", "--policy.chunk_size=10", "--policy.n_action_s
              "--policy.n_decoder_layers=1", "--policy.latent_dim=8"]
 
 
+# One intra-op thread for torch: with two, its OpenMP threads wait on each other whenever anything
+# else takes a core — a training step went from 0.17 s to 3 s beside one niced process here, while
+# one thread runs at the speed two reach on an idle machine (5–6 steps a second).
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def run(args: list, log: Path, timeout_s: float | None = None) -> str:
     with open(log, "w") as out:
         p = subprocess.run([str(a) for a in args], stdout=out, stderr=subprocess.STDOUT, timeout=timeout_s,
-                           env={**os.environ, "HF_HUB_OFFLINE": "1"}, cwd=log.parent)
+                           env=ENV, cwd=log.parent)
     text = log.read_text()
     if p.returncode != 0:
         raise SystemExit(f"{Path(str(args[0])).name} exited {p.returncode}; the end of {log}:\n{text[-2500:]}")
@@ -83,8 +89,7 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
         args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", "--log_freq=100"]
     t0 = time.monotonic()
     with open(log, "w") as f:
-        p = subprocess.Popen([str(a) for a in args], stdout=f, stderr=subprocess.STDOUT, cwd=log.parent,
-                             env={**os.environ, "HF_HUB_OFFLINE": "1"})
+        p = subprocess.Popen([str(a) for a in args], stdout=f, stderr=subprocess.STDOUT, cwd=log.parent, env=ENV)
         try:
             p.wait(timeout=minutes * 60)
         except subprocess.TimeoutExpired:

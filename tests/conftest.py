@@ -5,6 +5,11 @@ import pytest
 
 # MuJoCo picks its GL backend when first imported; headless machines need EGL.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One intra-op thread for torch (the lerobot-* CLIs the tests run inherit it): the two test workers
+# keep both cores busy, and two OpenMP threads wait on each other whenever one loses its core (a
+# training step went from 0.17 s to 3 s beside one other process here).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 # A shell that starts `make test` in the background leaves SIGINT ignored, and an ignored signal is
 # inherited by every process a test starts: the tests that stop a `levr` command with Ctrl-C would then
