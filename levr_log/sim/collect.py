@@ -56,7 +56,10 @@ COLLECT_METADATA = "levr.collect"
 TASK = "pick the orange cube and put it in the blue bin"
 LEAD_IN_S = 0.1  # the cube settles on the table before the operator's first frame
 TAIL_S = 0.3  # robot state after the last frame (the hold) is part of the recording
-EXTRA_TIME_S = 3.0  # default time limit: the motion's length and this
+EXTRA_TIME_S = 3.0  # default time limit: the motion's length, its waits and this
+MAX_WAIT_S = 2.0  # the longest the operator waits for the robot at one of the motion's waits
+CAUGHT_UP_RAD = 0.01  # the arm is there: every joint within this of its target ...
+SETTLED_RAD_S = 0.05  # ... and slower than this, as is every hand joint
 HAND_STATE_HZ = 100.0  # as a robot-state stream records the hand (the XHand's own rate)
 _EV = pb.SessionEvent
 _PEER = ("127.0.0.1", 47000)  # the stand-in's address in the raw lines
@@ -177,7 +180,8 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
     offset_base = (R_world_base.T @ np.r_[cube0[:2] - scene.cube_home[:2], 0.0])[:2]
     motion = pick_cube(cube_offset_m=(float(offset_base[0]), float(offset_base[1])),
                          variation=seed if cfg.vary_operator else None, seed=seed)
-    limit_s = cfg.time_limit_s if cfg.time_limit_s is not None else motion.duration_s + EXTRA_TIME_S
+    limit_s = cfg.time_limit_s if cfg.time_limit_s is not None else \
+        motion.duration_s + len(motion.waits_s) * MAX_WAIT_S + EXTRA_TIME_S
     watch = OutcomeWatch(scene, time_limit_s=limit_s)
 
     sim_ns = [first.sim.sim_ns if first.sim else 0]
@@ -223,19 +227,21 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
         wire = SimQuestConfig(transport="udp", rate_hz=cfg.rate_hz)
         with_hand = robot.ee_dof > 0
         hand_every = max(1, round(backend.rate_hz / HAND_STATE_HZ))
-        n_frames = int(round(motion.duration_s * cfg.rate_hz))
+        operator = WaitingOperator(motion.waits_s, motion.duration_s, cfg.rate_hz, MAX_WAIT_S)
         t0_ns = round(LEAD_IN_S * 1e9)
-        frame_ns = [t0_ns + round(k * 1e9 / cfg.rate_hz) for k in range(n_frames)]
-        end_ns = frame_ns[-1] + round(TAIL_S * 1e9)
+        frame_ns = lambda k: t0_ns + round(k * 1e9 / cfg.rate_hz)  # noqa: E731 — frame k's sim time
+        end_ns: int | None = None
         k = 0
         outcome_logged = False
         while True:
-            if k < n_frames and sim_ns[0] >= frame_ns[k]:
-                t_s = (frame_ns[k] - t0_ns) / 1e9
-                for _side, payload, _lines in hand_payloads(motion, t_s, k, wire):
+            if not operator.done and sim_ns[0] >= frame_ns(k):
+                for _side, payload, _lines in hand_payloads(motion, operator.t_s, k, wire):
                     quest.datagram(payload, _PEER, sim_ns[0], clock.to_log_ns(sim_ns[0]))
                     teleop.flush()  # the command is written before the next datagram's messages
+                operator.advance(_caught_up(teleop, loop))
                 k += 1
+                if operator.done:
+                    end_ns = frame_ns(k - 1) + round(TAIL_S * 1e9)
                 continue
             tick = loop.step_once()
             sim_ns[0] = tick.sim.sim_ns
@@ -248,7 +254,7 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
                 kind = _EV.SUCCESS if decided.kind == SUCCESS else _EV.FAILURE
                 rec.put(topics.SESSION_EVENTS, _EV(kind=kind, text=decided.reason, source="sim"), decided.t_ns)
                 outcome_logged = True
-            if watch.outcome is not None and sim_ns[0] >= end_ns:
+            if watch.outcome is not None and end_ns is not None and sim_ns[0] >= end_ns:
                 break
         teleop.close()
         # The episode is the teleoperated part, as live: it ends just after the last frame, however long
@@ -257,8 +263,10 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
                 min(sim_ns[0], end_ns))
         rec.put(topics.SESSION_EVENTS, _EV(kind=_EV.SESSION_STOP, text="motion ended"), sim_ns[0])
         assert watch.outcome is not None
+        assert end_ns is not None
         result = {"outcome": watch.outcome.kind, "reason": watch.outcome.reason,
-                  "outcome_s": round(watch.outcome.t_ns / 1e9, 6), "frames": n_frames,
+                  "outcome_s": round(watch.outcome.t_ns / 1e9, 6), "frames": k,
+                  "operator_waited_s": [round(w, 6) for w in operator.waited_s],
                   "counters": dict(sorted(teleop.counters.items()))}
         writer.add_metadata(COLLECT_METADATA, {"config": json.dumps(config, sort_keys=True),
                                                "result": json.dumps(result, sort_keys=True)})
@@ -267,8 +275,57 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
         writer.finish()  # what was written stays readable, under the .partial name
         raise
     tmp.rename(out)
-    return EpisodeResult(seed, out, watch.outcome, sim_ns[0] / 1e9, n_frames, dict(teleop.counters),
+    return EpisodeResult(seed, out, watch.outcome, sim_ns[0] / 1e9, k, dict(teleop.counters),
                          time.monotonic() - t_wall0)
+
+
+class WaitingOperator:
+    """The stand-in operator's place in its script, one tracking frame at a time.
+
+    The script runs with the frames, except at its waits: there the operator holds still until the
+    robot has caught up (or `max_wait_s` has passed), as someone watching the robot does before
+    closing the hand around the cube or opening it over the bin. Without waiting, frame k shows the
+    script at k / rate, as the free-running stand-in streams it.
+    """
+
+    def __init__(self, waits_s: tuple[float, ...], duration_s: float, rate_hz: float, max_wait_s: float) -> None:
+        self.rate_hz = rate_hz
+        self.frames = int(round(duration_s * rate_hz))  # the script's frames, waits aside
+        self._gates = [math.ceil(w * rate_hz - 1e-9) for w in sorted(waits_s)]  # first frame at or past each
+        self._max_held = int(round(max_wait_s * rate_hz))
+        self.j = 0  # the script frame shown next
+        self._held = 0
+        self.waited_s: list[float] = []  # how long the operator waited at each wait passed
+
+    @property
+    def t_s(self) -> float:
+        return round(self.j * 1e9 / self.rate_hz) / 1e9
+
+    @property
+    def done(self) -> bool:
+        return self.j >= self.frames
+
+    def advance(self, caught_up: bool) -> None:
+        """After a frame was shown: the next one goes on with the script, or holds at a wait."""
+        if self._gates and self.j >= self._gates[0]:
+            if not caught_up and self._held < self._max_held:
+                self._held += 1
+                return
+            self.waited_s.append(self._held / self.rate_hz)
+            self._held = 0
+            self._gates.pop(0)
+        self.j += 1
+
+
+def _caught_up(teleop: Teleop, loop: ControlLoop) -> bool:
+    """The arm has reached the newest target and rests there, and the hand has stopped moving (not
+    reached its targets: around the cube its fingers stop on it, short of them)."""
+    if teleop.targets is None:
+        return False
+    s = loop.latest.sample
+    hand_still = s.hand_dq is None or not len(s.hand_dq) or np.abs(s.hand_dq).max() < SETTLED_RAD_S
+    return bool(np.abs(teleop.targets[0] - s.q).max() < CAUGHT_UP_RAD and np.abs(s.dq).max() < SETTLED_RAD_S
+                and hand_still)
 
 
 def _base_rotation(backend: SimBackend) -> np.ndarray:

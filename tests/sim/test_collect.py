@@ -19,7 +19,15 @@ from levr_log.log import LogFile, topics
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.robot.backends.sim import SimBackend, SimConfig
 from levr_log.robot.backends.sim.task import cube_start
-from levr_log.sim.collect import COLLECT_METADATA, CollectConfig, collect, collect_episode, episode_name
+from levr_log.sim.collect import (
+    COLLECT_METADATA,
+    MAX_WAIT_S,
+    CollectConfig,
+    WaitingOperator,
+    collect,
+    collect_episode,
+    episode_name,
+)
 
 _EV = pb.SessionEvent
 START_WALL_NS = 1_800_000_000_000_000_000
@@ -49,6 +57,8 @@ def test_the_seeded_demonstration_puts_the_cube_in_the_bin(episode: Path):
     with LogFile(episode) as lf:
         meta = json.loads(lf.metadata()[COLLECT_METADATA]["result"])
         assert meta["outcome"] == "success" and meta["counters"]["sent"] == meta["frames"]
+        # The operator waited for the robot at each of the motion's four waits, and it got there.
+        assert len(meta["operator_waited_s"]) == 4 and all(0 < w < MAX_WAIT_S for w in meta["operator_waited_s"])
         # The cube really is in the bin at the end, by the logged state, and it started where the seed says.
         states = list(lf.messages([topics.SIM_STATE]))
         scene = SimBackend(SimConfig()).cube_scene()
@@ -126,6 +136,31 @@ def test_live_outcome_tap_records_one_verdict_from_the_sim_state():
     topic, ev, mono = put[0]
     assert topic == topics.SESSION_EVENTS and ev.kind == _EV.SUCCESS and ev.source == "sim" and mono > 10_000 + 500
     assert scene_of("<mujoco><worldbody/></mujoco>") is None  # a scene without the task: no verdicts
+
+
+def shown(op: WaitingOperator, robot_there) -> list[float]:
+    """The script times of the frames an operator shows, `robot_there(k)` after frame k."""
+    out, k = [], 0
+    while not op.done:
+        out.append(op.t_s)
+        op.advance(robot_there(k))
+        k += 1
+    return out
+
+
+def test_the_operator_holds_at_a_wait_until_the_robot_is_there_and_no_longer_than_allowed():
+    script = [j / 10 for j in range(10)]  # 1 s at 10 Hz, a wait at 0.5 s
+    assert shown(WaitingOperator((0.5,), 1.0, 10.0, 0.3), lambda k: True) == pytest.approx(script)
+    op = WaitingOperator((0.5,), 1.0, 10.0, 0.3)
+    assert shown(op, lambda k: k >= 7) == pytest.approx(script[:6] + [0.5, 0.5] + script[6:])
+    assert op.waited_s == pytest.approx([0.2])
+    op = WaitingOperator((0.5,), 1.0, 10.0, 0.3)  # a robot that never gets there costs the limit only
+    assert shown(op, lambda k: False) == pytest.approx(script[:6] + [0.5] * 3 + script[6:])
+    assert op.waited_s == pytest.approx([0.3])
+    # A wait between two frames holds at the first frame past it; several waits, each once.
+    op = WaitingOperator((0.25, 0.71), 1.0, 10.0, 1.0)
+    t = shown(op, lambda k: k % 2 == 0)
+    assert t.count(0.3) == 2 and t.count(0.8) == 2 and len(t) == 12 and len(op.waited_s) == 2
 
 
 def test_a_failed_attempt_exports_as_a_failure(tmp_path: Path, monkeypatch):

@@ -41,6 +41,10 @@ class Keyframe:
     yaw_deg: float  # rotation about the vertical axis (robot z / Unity y)
     pose: H.HandPose
     roll_deg: float = 0.0  # pronation about the forearm axis (robot x / Unity z)
+    # The operator holds this pose until the robot has caught up, then goes on (lockstep collection,
+    # which sees the robot; a free-running stand-in streams on): a grasp or a release starts from
+    # where the robot is, not from where the script says it should be by now.
+    wait: bool = False
 
 
 def _smoothstep(s: float) -> float:
@@ -85,6 +89,11 @@ class Motion:
     @property
     def duration_s(self) -> float:
         return self.keyframes[-1].t_s
+
+    @property
+    def waits_s(self) -> tuple[float, ...]:
+        """The script times the operator waits at for the robot (keyframes with `wait`)."""
+        return tuple(k.t_s for k in self.keyframes if k.wait)
 
     def _blend(self, t: float) -> tuple[np.ndarray, float, float, H.HandPose]:
         if self.loop:
@@ -162,7 +171,8 @@ def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int
     Written for the Franka + XHand at its home pose with the cube at the scene's spot (ahead, to
     the left) and the bin to the right (−y): the palm turns down (pronation 90°) on the way, the
     hand comes down over the cube with its fingers pointing right, closes around it, lifts, carries
-    it over the bin and opens. Measured in lockstep (`levr collect`): the cube ends in the bin.
+    it over the bin and opens. Over the cube, around it, with the grasp closed and over the bin the
+    operator waits for the robot (in lockstep collection). Measured in lockstep (`levr collect`): the cube ends in the bin.
     `cube_offset_m`: where the cube lies relative to the scene's spot (robot base x, y) — the
     operator sees it and reaches there. `variation`: a seed for how this operator differs from the
     script on this attempt (pace, aim, depth, drop point); None is the script itself.
@@ -182,13 +192,13 @@ def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int
     k = [
         Keyframe(0.0, (0.0, 0.0, 0.0), 0.0, re),
         Keyframe(0.5, (0.0, 0.0, 0.0), 0.0, re),
-        Keyframe(2.5, (gx, gy, gz + 0.08), 0.0, op, pro),  # over the cube, palm turning down, hand opening
-        Keyframe(3.7, (gx, gy, gz), 0.0, op, pro),  # down around it
-        Keyframe(4.7, (gx, gy, gz), 0.0, gr, pro),  # close the grasp
+        Keyframe(2.5, (gx, gy, gz + 0.14), 0.0, op, pro, wait=True),  # high over the cube, palm down, hand open
+        Keyframe(3.7, (gx, gy, gz), 0.0, op, pro, wait=True),  # down around it
+        Keyframe(4.7, (gx, gy, gz), 0.0, gr, pro, wait=True),  # close the grasp
         Keyframe(5.7, (gx, gy, gz + 0.15), 0.0, gr, pro),  # lift
         Keyframe(6.5, (gx, gy, gz + 0.15), 0.0, gr, pro),
         Keyframe(8.5, (bx, by, bz), 0.0, gr, pro),  # carry over the bin
-        Keyframe(9.3, (bx, by, bz), 0.0, gr, pro),
+        Keyframe(9.3, (bx, by, bz), 0.0, gr, pro, wait=True),
         Keyframe(10.1, (bx, by, bz), 0.0, op, pro),  # release
         Keyframe(11.8, (0.0, 0.0, 0.0), 0.0, re),  # back home
         Keyframe(12.5, (0.0, 0.0, 0.0), 0.0, re),
