@@ -201,7 +201,7 @@ def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
              logs / "export.log")
         console.print(_reload(dataset))
 
-        _step("4/7 re-retarget offline: the set that keeps the arm within its limits beside the recorded one, side by side")
+        _step(f"4/7 re-retarget offline: the default set ({PARAMS[0]}) beside {PARAMS[1]}, the reference it replaced")
         derived = out / "retargeted"
         _run(["retarget", str(session), "--compare", *PARAMS, "--out", str(derived)], logs / "retarget.log")
         followed = _derived_for(derived, PARAMS[0])

@@ -23,7 +23,7 @@ from levr_log.config import Strict as _Strict
 from levr_log.errors import UserError
 
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
-DEFAULT_PARAMS = PARAMS_DIR / "xhand_franka.yaml"
+DEFAULT_PARAMS = PARAMS_DIR / "xhand_franka_v3.yaml"  # the built-in Franka + XHand robots name it too
 VERSION = 1
 
 

@@ -42,14 +42,18 @@ def _arm_path(params_name: str, seed: int, offset=(0.03, -0.02)) -> tuple[np.nda
     return np.array(ts), np.array(qs), holds
 
 
-def test_the_followable_set_is_shipped_beside_the_default():
-    # Not yet the built-ins' default: the stand-in operator picks the cube less often with it (34 of 40
-    # seeds against 39 of 40), see docs/evaluation.md.
-    assert DEFAULT_PARAMS.stem == "xhand_franka"
+def test_the_followable_set_is_the_default_and_the_recorded_one_stays():
+    assert DEFAULT_PARAMS.stem == "xhand_franka_v3"
     for name in ("franka_xhand", "fr3_xhand"):
-        assert load_embodiment(name).spec.params == "xhand_franka"
-    p = load_params("xhand_franka_v3")
-    assert p.arm.within_limits and p.arm.max_joint_step_rad == pytest.approx(0.05)
+        assert load_embodiment(name).spec.params == "xhand_franka_v3"
+    p = load_params()
+    assert p.name == "xhand_franka_v3" and p.arm.within_limits and p.arm.max_joint_step_rad == pytest.approx(0.05)
+    assert p.hand.within_limits
+    # The other built-ins' defaults keep their arms within their limits too.
+    for name in ("panda_gripper", "so101", "ur5_allegro"):
+        assert load_params(load_embodiment(name).spec.params).arm.within_limits, name
+    ref = load_params("xhand_franka")  # old outputs reproduce: the recorded set is unchanged
+    assert ref.arm.max_joint_step_rad is None and not ref.arm.within_limits
 
 
 @pytest.mark.parametrize("seed", [1000, 1010])

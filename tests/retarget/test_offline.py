@@ -66,7 +66,7 @@ def test_metrics_read_back_from_the_file_match_the_run(sessions, tmp_path):
     cube, _ = sessions
     r = retarget_session(cube, load_params(), tmp_path / "d.mcap")
     meta, m = read_derived(r.output)
-    assert meta["params_name"] == "xhand_franka"  # the default set
+    assert meta["params_name"] == "xhand_franka_v3"  # the default set
     got, want = vars(m).copy(), vars(r.metrics).copy()
     got.pop("ms_per_frame")
     want.pop("ms_per_frame")

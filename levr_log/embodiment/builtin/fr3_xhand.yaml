@@ -5,7 +5,7 @@ version: 1
 name: fr3_xhand
 description: Franka Research 3 arm (FER kinematics, FR3 limits) + RobotEra XHand, GeoFIK, DexPilot
 robot_type: franka_fr3_xhand
-params: xhand_franka
+params: xhand_franka_v3
 arm:
   urdf: levr:franka_fer.urdf
   base_link: fer_link0

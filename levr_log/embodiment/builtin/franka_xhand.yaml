@@ -4,7 +4,7 @@ version: 1
 name: franka_xhand
 description: Franka FER arm with a 12-DOF RobotEra XHand (right), GeoFIK arm IK, DexPilot hand
 robot_type: franka_fer_xhand
-params: xhand_franka
+params: xhand_franka_v3
 arm:
   urdf: levr:franka_fer.urdf
   base_link: fer_link0
