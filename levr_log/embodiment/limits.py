@@ -3,9 +3,11 @@ jerk the 1 kHz Ruckig loop keeps."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+from ruckig import InputParameter, Result, RuckigError, Synchronization
 
 
 class OutOfLimits(ValueError):
@@ -46,3 +48,24 @@ class JointLimits:
 
     def as_dict(self) -> dict:
         return {"names": list(self.names), **{k: getattr(self, k).tolist() for k in ("q_min", "q_max", "v_max", "a_max", "j_max")}}
+
+
+def plan_within_limits(run: Callable[[], Result], inp: InputParameter) -> Result | None:
+    """`run()` — a Ruckig `calculate` or `update` on `inp` — and where Ruckig's time
+    synchronisation fails, once more with each joint on its own time-optimal profile: the same
+    limits, only that move not synchronised. None if that fails too.
+
+    Ruckig 0.19 raises on some tiny moves (measured: 4e-5 rad with the arm still decelerating,
+    "error in step 2 ... for t sync"): the retargeting limiter then lost 23 frames of arm targets in
+    a row, and the robot server's control loop died of it.
+    """
+    try:
+        return run()
+    except RuckigError:
+        inp.synchronization = Synchronization.No
+        try:
+            return run()
+        except RuckigError:
+            return None
+        finally:
+            inp.synchronization = Synchronization.Time

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
+from levr_log.embodiment.limits import plan_within_limits
+
 
 class RateLimiter:
     """Joint targets whose velocity and acceleration stay within v_max and a_max (per joint), frame
@@ -80,9 +82,13 @@ class TrajectoryLimiter:
         dt = t_s - self._t
         self._t = t_s
         self._inp.target_position = np.asarray(q_in, float).tolist()
-        if self._otg.calculate(self._inp, self._traj) not in (Result.Working, Result.Finished):
-            return self._q.copy()  # cannot happen from a state the last trajectory reached; hold if it does
+        if not self._plan():
+            return self._q.copy()  # not seen: both plans failed from a state the last trajectory reached
         p, v, a = self._traj.at_time(min(dt, self._traj.duration))
         self._inp.current_position, self._inp.current_velocity, self._inp.current_acceleration = p, v, a
         self._q = np.array(p)
         return self._q.copy()
+
+    def _plan(self) -> bool:
+        return plan_within_limits(lambda: self._otg.calculate(self._inp, self._traj), self._inp) in (
+            Result.Working, Result.Finished)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
 
-from levr_log.robot.limits import JointLimits
+from levr_log.robot.limits import JointLimits, plan_within_limits
 
 
 class Bridge:
@@ -102,9 +102,10 @@ class Bridge:
         """Advance one period; `q`, `dq`, `ddq` are the new setpoint."""
         if not self._active:
             return
-        result = self._otg.update(self._inp, self._out)
+        result = plan_within_limits(lambda: self._otg.update(self._inp, self._out), self._inp)
         if result not in (Result.Working, Result.Finished):
-            # Invalid input cannot come from validated targets; hold rather than guess.
+            # Not seen: validated targets, and the unsynchronised plan where the synchronised one
+            # fails. Hold rather than guess.
             self.dq = np.zeros_like(self.q)
             self.ddq = np.zeros_like(self.q)
             self.target, self.stopping, self._active = None, False, False

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from levr_log.embodiment.limits import JointLimits, OutOfLimits
+from levr_log.embodiment.limits import JointLimits, OutOfLimits, plan_within_limits
 from levr_log.errors import UserError
 from levr_log.models import franka, xhand
 
-__all__ = ["JointLimits", "OutOfLimits", "hand_limits", "load_limits", "reference_arm_limits"]
+__all__ = ["JointLimits", "OutOfLimits", "hand_limits", "load_limits", "plan_within_limits", "reference_arm_limits"]
 
 REFERENCE_ARM_V_RAD_S = (1.5, 1.5, 1.8, 1.8, 2.0, 2.0, 2.0)
 REFERENCE_ARM_A_RAD_S2 = (4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0)
