@@ -31,7 +31,6 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from benchmarks._common import emitter  # noqa: E402
-from levr_log.capture.sim_quest.motion import pick_cube  # noqa: E402
 from levr_log.export import ExportRequest, export  # noqa: E402
 from levr_log.log import LogFile, topics  # noqa: E402
 from levr_log.log.pb import levr_pb2 as pb  # noqa: E402
@@ -74,9 +73,7 @@ def main() -> int:
         sessions, cams = [], []
         t0 = time.monotonic()
         for s in seeds:
-            limit = pick_cube(variation=s, seed=s).duration_s + 0.5  # export refuses a longer actionless tail
-            r = collect_episode(CollectConfig(time_limit_s=limit, start_wall_ns=1_800_000_000_000_000_000),
-                                s, d / f"seed_{s}.mcap")
+            r = collect_episode(CollectConfig(start_wall_ns=1_800_000_000_000_000_000), s, d / f"seed_{s}.mcap")
             sessions.append(r.path)
             cams.append(render_session(r.path, scene_views(W, H)).output)
         collect_s = time.monotonic() - t0

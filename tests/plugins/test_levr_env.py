@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from levr_log.capture.sim_quest.motion import pick_cube
 from levr_log.log import LogFile, topics
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.robot.backends.sim import SimBackend
@@ -30,10 +29,6 @@ SEED = 1000  # lerobot-eval's default --seed
 SEEDS = (SEED, SEED + 1)
 W, H = 64, 48
 REPO = "local/levr_cube"
-# Collection's default time limit runs 3 s past the motion, but the actions end with the motion and
-# `levr export` refuses an episode whose actions stop > 1 s before it ends; half a second past the
-# motion keeps every outcome the stand-in can reach (release and rest come before the motion ends).
-LIMIT_PAST_MOTION_S = 0.5
 # A small ACT (11 M parameters, the ResNet-18 backbone): saving the default's 52 M dominated the run.
 SMALL_ACT = ["--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64",
              "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.latent_dim=8"]
@@ -78,9 +73,7 @@ def demos(tmp_path_factory):
     d = tmp_path_factory.mktemp("levr_cube")
     sessions, cameras = [], []
     for s in SEEDS:
-        limit = pick_cube(variation=s, seed=s).duration_s + LIMIT_PAST_MOTION_S
-        r = collect_episode(CollectConfig(time_limit_s=limit, start_wall_ns=1_800_000_000_000_000_000),
-                            s, d / f"seed_{s}.mcap")
+        r = collect_episode(CollectConfig(start_wall_ns=1_800_000_000_000_000_000), s, d / f"seed_{s}.mcap")
         sessions.append(r.path)
         views = [f"--camera={v}={v}@{W}x{H}:30" for v in ("overhead", "third_person", "wrist")]
         run([BIN / "levr", "render", r.path, *views], d / f"render_{s}.log")
