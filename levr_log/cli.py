@@ -362,7 +362,7 @@ def collect(
     seed: Annotated[int, typer.Option(help="The first seed (then seed+1, …): it sets the cube's start and the operator's variation.")] = 0,
     embodiment: Annotated[str | None, typer.Option(help="Built-in name or YAML file (default franka_xhand).")] = None,
     params: Annotated[str | None, typer.Option(help="Retargeting parameters: file or shipped name (default: the embodiment's).")] = None,
-    time_limit: Annotated[float | None, typer.Option(help="Seconds of sim time before an attempt counts as failed (default: the motion's length + 3).")] = None,
+    time_limit: Annotated[float | None, typer.Option(help="Seconds of sim time before an attempt counts as failed (default: the motion's length, 2 s for each of its waits for the robot, and 3 s).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Episodes run in this many processes at once (each seed's file is the same either way).")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode.")] = False,
 ) -> None:
