@@ -51,6 +51,7 @@ POLICY_ARGS = {
                   "--policy.n_action_steps=8", "--policy.down_dims=[128,256,512]"],
 }
 emit = emitter("b15_policy")
+LOG_FREQ = 100  # training steps between LeRobot's log lines
 QUICK_ACT = ["--policy.type=act", "--policy.chunk_size=10", "--policy.n_action_steps=10", "--policy.dim_model=32",
              "--policy.n_heads=2", "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1",
              "--policy.n_decoder_layers=1", "--policy.latent_dim=8"]
@@ -86,7 +87,7 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
     if quick:
         args += [*QUICK_ACT, "--steps=2", "--batch_size=2", "--save_freq=2"]
     else:
-        args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", "--log_freq=100"]
+        args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", f"--log_freq={LOG_FREQ}"]
     t0 = time.monotonic()
     with open(log, "w") as f:
         p = subprocess.Popen([str(a) for a in args], stdout=f, stderr=subprocess.STDOUT, cwd=log.parent, env=ENV)
@@ -107,10 +108,11 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
                   key=lambda c: int(c.name))
     if not done:
         raise SystemExit(f"lerobot-train left no complete checkpoint in {out / 'checkpoints'}; see {log}")
-    losses = [(int(s.replace("K", "000")), float(v)) for s, v in
-              re.findall(r"step:(\d+K?) .*?loss:([0-9.]+)", text)]
+    # LeRobot logs the step rounded ("step:17K" from 17 000 to 17 999): count the lines instead.
+    found = re.findall(r"step:\S+ .*?loss:([0-9.]+)", text)
+    losses = [(LOG_FREQ * (i + 1), float(v)) for i, v in enumerate(found)]
     return {"checkpoint": done[-1] / "pretrained_model", "steps": int(done[-1].name), "wall_s": round(wall, 1),
-            "loss_curve": losses[-12:], "final_loss": losses[-1][1] if losses else None}
+            "loss_curve": losses[9::10], "final_loss": losses[-1][1] if losses else None}
 
 
 def evaluate(checkpoint: Path, first: int, n: int, steps: int, out: Path, log: Path) -> list[dict]:
