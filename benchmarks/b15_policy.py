@@ -59,7 +59,7 @@ QUICK_ACT = ["--policy.type=act", "--policy.chunk_size=10", "--policy.n_action_s
 
 # One intra-op thread for torch: with two, its OpenMP threads wait on each other whenever anything
 # else takes a core — a training step went from 0.17 s to 3 s beside one niced process here, while
-# one thread runs at the speed two reach on an idle machine (5–6 steps a second).
+# one thread runs nearly as fast as two on an idle machine (about 5 steps a second against 6).
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
