@@ -101,7 +101,7 @@ def recover(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Directory for the demo's artefacts (replaced on every run).")] = Path("demo_out"),
-    seconds: Annotated[float, typer.Option(help="Length of the live teleoperation (one orange-cube pick is 12.5 s).")] = 12.5,
+    seconds: Annotated[float | None, typer.Option(help="Length of the live teleoperation (default: one orange-cube pick by the stand-in, 18.5 s).")] = None,
 ) -> None:
     """Run the whole chain on the embedded default, no hardware: a sim robot server and a stand-in
     Quest drive live teleop with three rendered cameras; the session is re-retargeted offline with a

@@ -176,9 +176,14 @@ def _live(out: Path, session: Path, seconds: float, children: _Children) -> None
     children.stop_all()
 
 
-def run_demo(out: Path, seconds: float = 12.5) -> list[Artefact]:
-    """Run the chain; returns the artefacts (each checked to exist)."""
+def run_demo(out: Path, seconds: float | None = None) -> list[Artefact]:
+    """Run the chain for `seconds` of live teleop (default: the stand-in's whole pick); returns the
+    artefacts (each checked to exist)."""
+    from levr_log.capture.sim_quest.motion import MOTIONS
     from levr_log.ui import console
+
+    if seconds is None:
+        seconds = MOTIONS["pick_cube"]().duration_s
 
     if seconds < 3:
         raise UserError("--seconds must be at least 3")

@@ -164,7 +164,11 @@ def orange_cube(**kwargs) -> Motion:
     return Motion(k, **kwargs)
 
 
-def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int | None = None, **kwargs) -> Motion:
+FREE_HOLD_S = 1.5  # a stand-in that cannot see the robot holds this long at each wait (lockstep: 0.5–2 s)
+
+
+def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int | None = None,
+              hold_s: float = 0.0, **kwargs) -> Motion:
     """Pick the orange cube from the table and drop it into the blue bin, then come back (12.5 s) — the
     motion `levr collect` and the demo use, measured to succeed (docs/evaluation.md).
 
@@ -172,7 +176,9 @@ def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int
     the left) and the bin to the right (−y): the palm turns down (pronation 90°) on the way, the
     hand comes down over the cube with its fingers pointing right, closes around it, lifts, carries
     it over the bin and opens. Over the cube, around it, with the grasp closed and over the bin the
-    operator waits for the robot (in lockstep collection). Measured in lockstep (`levr collect`): the cube ends in the bin.
+    operator waits for the robot (in lockstep collection); `hold_s` instead holds a fixed time at each
+    wait, for a stand-in that cannot see the robot (`levr sim-quest`, the demo). Measured in lockstep
+    (`levr collect`): the cube ends in the bin.
     `cube_offset_m`: where the cube lies relative to the scene's spot (robot base x, y) — the
     operator sees it and reaches there. `variation`: a seed for how this operator differs from the
     script on this attempt (pace, aim, depth, drop point); None is the script itself.
@@ -205,6 +211,14 @@ def pick_cube(*, cube_offset_m: tuple[float, float] = (0.0, 0.0), variation: int
     ]
     if pace != 1.0:
         k = [replace(f, t_s=f.t_s * pace) for f in k]
+    if hold_s > 0:
+        held, shift = [], 0.0
+        for f in k:
+            held.append(replace(f, t_s=f.t_s + shift))
+            if f.wait:
+                shift += hold_s
+                held.append(replace(f, t_s=f.t_s + shift, wait=False))
+        k = held
     return Motion(k, **kwargs)
 
 
@@ -222,4 +236,9 @@ def pinch_cycle(**kwargs) -> Motion:
     return Motion(k, **kwargs)
 
 
-MOTIONS = {"orange_cube": orange_cube, "pick_cube": pick_cube, "pinch_cycle": pinch_cycle}
+def pick_cube_free(**kwargs) -> Motion:
+    """`pick_cube` for a stand-in that streams on its own clock: a fixed hold at each wait."""
+    return pick_cube(hold_s=FREE_HOLD_S, **kwargs)
+
+
+MOTIONS = {"orange_cube": orange_cube, "pick_cube": pick_cube_free, "pinch_cycle": pinch_cycle}
