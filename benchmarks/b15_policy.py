@@ -48,7 +48,12 @@ POLICY_ARGS = {
             "--policy.dim_model=128", "--policy.n_heads=4", "--policy.dim_feedforward=512",
             "--policy.n_encoder_layers=2", "--policy.n_vae_encoder_layers=2", "--policy.n_decoder_layers=1"],
     "diffusion": ["--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16",
-                  "--policy.n_action_steps=8", "--policy.down_dims=[128,256,512]"],
+                  "--policy.n_action_steps=8",
+                  # 4.9 M parameters: a step of 16 takes 0.2 s here (plus 0.2 s of data loading), where
+                  # down_dims [128,256,512] (17 M) took 0.75 s. DDIM with 10 reverse steps at inference:
+                  # DDPM's 100 would make the evaluation the long part on a CPU.
+                  "--policy.down_dims=[64,128,256]",
+                  "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"],
 }
 emit = emitter("b15_policy")
 LOG_FREQ = 100  # training steps between LeRobot's log lines
