@@ -3,11 +3,13 @@
 1. `levr collect` demonstrations on seeds 0..N-1 (both cores: `--workers`), the stand-in operator
    through the live chain in lockstep; their own success rate is the first figure.
 2. `levr export --state-only --environment-state` of the successful ones: observation.state plus
-   the cube's pose, no cameras (nothing is rendered or decoded).
-3. `lerobot-train --policy.type=act` on CPU for at most `--train-minutes` of wall time (the run is
+   the cube's pose, no cameras (nothing is rendered or decoded). For the visuomotor policy
+   (`--policy act_visual`): `levr render` of the three scene cameras at `--image-size`, then the
+   default export (state and cameras, no cube pose).
+3. `lerobot-train --policy.type=act` (or diffusion) on CPU for at most `--train-minutes` of wall time (the run is
    stopped then; the newest complete checkpoint is evaluated), with ENV normalised like STATE
    (LeRobot's default mapping leaves it raw: metres of a cube that moves ±3 cm would look constant).
-4. `lerobot-eval --env.type=levr_cube --env.cameras=false --env.environment_state=true` on held-out
+4. `lerobot-eval --env.type=levr_cube` (state and cube pose, or state and cameras) on held-out
    seeds 1000.. (none trained on): the scene's own SUCCESS/FAILURE, one line per episode.
 5. Beside it, the replay ceiling on the same held-out seeds (benchmarks/b14_replay_ceiling.py:
    demonstrations recorded there, used only for that, replayed open loop through the env).
@@ -16,6 +18,7 @@ Every figure is one JSON line; the last one gives the rates and their ratios.
 
     python benchmarks/b15_policy.py                        # 50 demos, 60 min of ACT, 20 held-out seeds
     python benchmarks/b15_policy.py --policy diffusion     # the same loop with Diffusion Policy
+    python benchmarks/b15_policy.py --policy act_visual    # ACT on the three cameras, no cube pose
     python benchmarks/b15_policy.py --quick                # smoke: 1 demo, 2 steps, 1 short episode
     python benchmarks/b15_policy.py --keep runs/b15        # keep demos, dataset, checkpoints and logs
 """
@@ -38,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks._common import emitter  # noqa: E402
 
 BIN = Path(sys.executable).parent
-REPO = "bench/b15_cube_state"
+REPO = {False: "bench/b15_cube_state", True: "bench/b15_cube_visual"}  # by whether the policy sees cameras
 NORMALISE_ENV = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}'
 POLICY_ARGS = {
     # A short CPU run: a higher learning rate than ACT's 1e-5, chunks of one second re-planned
@@ -54,7 +57,16 @@ POLICY_ARGS = {
                   # DDPM's 100 would make the evaluation the long part on a CPU.
                   "--policy.down_dims=[64,128,256]",
                   "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"],
+    # The same small ACT on images: ResNet-18 from random weights (ImageNet's are a download this
+    # machine cannot make) and chunks as above; what an hour of CPU buys is the measurement.
+    "act_visual": ["--policy.type=act", "--policy.optimizer_lr=1e-4", "--policy.chunk_size=30",
+                   "--policy.n_action_steps=10", "--policy.dim_model=128", "--policy.n_heads=4",
+                   "--policy.dim_feedforward=512", "--policy.n_encoder_layers=2", "--policy.n_vae_encoder_layers=2",
+                   "--policy.n_decoder_layers=1", "--policy.pretrained_backbone_weights=null",
+                   "--dataset.video_backend=pyav"],
 }
+VISUAL = {"act_visual"}  # policies that observe the cameras (and not the cube's pose)
+CAMERAS = ("overhead", "third_person", "wrist")
 emit = emitter("b15_policy")
 LOG_FREQ = 100  # training steps between LeRobot's log lines
 QUICK_ACT = ["--policy.type=act", "--policy.chunk_size=10", "--policy.n_action_steps=10", "--policy.dim_model=32",
@@ -86,11 +98,12 @@ def collect(out: Path, n: int, first: int, workers: int, log: Path) -> list[dict
 
 def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, log: Path) -> dict:
     """lerobot-train until done or `minutes` of wall time; the newest complete checkpoint."""
-    args = [BIN / "lerobot-train", f"--dataset.repo_id={REPO}", f"--dataset.root={dataset}", "--policy.device=cpu",
+    args = [BIN / "lerobot-train", f"--dataset.repo_id={REPO[policy in VISUAL]}", f"--dataset.root={dataset}", "--policy.device=cpu",
             "--policy.push_to_hub=false", f"--policy.normalization_mapping={NORMALISE_ENV}", "--num_workers=0",
             "--wandb.enable=false", f"--output_dir={out}", "--seed=0"]
     if quick:
-        args += [*QUICK_ACT, "--steps=2", "--batch_size=2", "--save_freq=2"]
+        visual = POLICY_ARGS[policy][-2:] if policy in VISUAL else []
+        args += [*QUICK_ACT, *visual, "--steps=2", "--batch_size=2", "--save_freq=2"]
     else:
         args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", f"--log_freq={LOG_FREQ}"]
     t0 = time.monotonic()
@@ -120,10 +133,15 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
             "loss_curve": losses[9::10], "final_loss": losses[-1][1] if losses else None}
 
 
-def evaluate(checkpoint: Path, first: int, n: int, steps: int, out: Path, log: Path) -> list[dict]:
+def evaluate(checkpoint: Path, first: int, n: int, steps: int, visual: tuple[int, int] | None, out: Path,
+             log: Path) -> list[dict]:
+    """lerobot-eval on seeds first.., observing what the policy was trained on: the cameras at
+    `visual` (width, height), or the cube's pose."""
     episodes = out.parent / f"{out.name}_episodes.jsonl"
-    run([BIN / "lerobot-eval", "--env.type=levr_cube", "--env.cameras=false", "--env.environment_state=true",
-         f"--env.episode_length={steps}", f"--env.episode_log={episodes}", f"--policy.path={checkpoint}",
+    seen = (["--env.cameras=true", "--env.environment_state=false", f"--env.observation_width={visual[0]}",
+             f"--env.observation_height={visual[1]}"] if visual else
+            ["--env.cameras=false", "--env.environment_state=true"])
+    run([BIN / "lerobot-eval", "--env.type=levr_cube", *seen, f"--env.episode_length={steps}", f"--env.episode_log={episodes}", f"--policy.path={checkpoint}",
          f"--eval.n_episodes={n}", "--eval.batch_size=1", f"--seed={first}", f"--output_dir={out}",
          "--policy.device=cpu"], log)
     return [json.loads(line) for line in episodes.read_text().splitlines()]
@@ -140,8 +158,15 @@ def main() -> int:
     ap.add_argument("--no-ceiling", action="store_true", help="skip the replay ceiling on the held-out seeds")
     ap.add_argument("--dataset", type=Path, help="reuse a dataset exported by an earlier run (skips 1-2)")
     ap.add_argument("--keep", type=Path, help="work here and keep everything (default: a temporary directory)")
+    ap.add_argument("--image-size", default="128x96", help="camera frames for --policy act_visual, WxH")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
+    try:
+        size = tuple(int(x) for x in a.image_size.lower().split("x"))
+        assert len(size) == 2 and min(size) > 0
+    except (ValueError, AssertionError):
+        ap.error(f"--image-size {a.image_size!r} is not WxH (for example 128x96)")
+    visual = size if a.policy in VISUAL else None
     if a.quick:
         a.demos, a.held_out, a.episode_steps, a.workers, a.no_ceiling = 1, 1, 20, 1, True
     work = a.keep or Path(tempfile.mkdtemp(prefix="b15_"))
@@ -160,17 +185,30 @@ def main() -> int:
             dataset = work / "dataset"
             shutil.rmtree(dataset, ignore_errors=True)
             t0 = time.monotonic()
-            run([BIN / "levr", "export", *ok, "--state-only", "--environment-state", "--repo-id", REPO,
-                 "--root", dataset, "--skip-invalid"], work / "export.log")
+            if visual:
+                views = [x for name in CAMERAS for x in ("--camera", f"{name}={name}@{visual[0]}x{visual[1]}:30")]
+                run([BIN / "levr", "render", *ok, *views, "--workers", a.workers], work / "render.log")
+                emit(metric="render", sessions=len(ok), size=a.image_size, wall_s=round(time.monotonic() - t0, 1))
+                t0 = time.monotonic()
+                features = ["--workers", a.workers]
+            else:
+                features = ["--state-only", "--environment-state"]
+            run([BIN / "levr", "export", *ok, *features, "--repo-id", REPO[bool(visual)], "--root", dataset, "--skip-invalid"],
+                work / "export.log")
             info = json.loads((dataset / "meta" / "info.json").read_text())
             emit(metric="dataset", episodes=info["total_episodes"], frames=info["total_frames"],
                  wall_s=round(time.monotonic() - t0, 1))
+        info = json.loads((dataset / "meta" / "info.json").read_text())
+        has_cameras = any(k.startswith("observation.images.") for k in info["features"])
+        if has_cameras != bool(visual):
+            raise SystemExit(f"{dataset} {'has' if has_cameras else 'has no'} camera features, and --policy {a.policy} "
+                             f"{'observes the cameras' if visual else 'observes state and the cube pose'}")
         trained = train(dataset, work / f"train_{a.policy}", a.policy, a.train_minutes, a.quick,
                         work / f"train_{a.policy}.log")
         emit(metric="training", policy=a.policy, steps=trained["steps"], wall_s=trained["wall_s"],
              final_loss=trained["final_loss"], loss_curve=trained["loss_curve"])
         t0 = time.monotonic()
-        episodes = evaluate(trained["checkpoint"], 1000, a.held_out, a.episode_steps, work / f"eval_{a.policy}",
+        episodes = evaluate(trained["checkpoint"], 1000, a.held_out, a.episode_steps, visual, work / f"eval_{a.policy}",
                             work / f"eval_{a.policy}.log")
         wins = [e["seed"] for e in episodes if e["outcome"] == "success"]
         emit(metric="evaluation", policy=a.policy, seeds=f"1000..{999 + a.held_out}", succeeded=len(wins),
