@@ -63,6 +63,7 @@ class _Best:
     fk_mismatch: bool = False  # ... and some passed the limits but missed the pose
     far_branch: bool = False  # ... and some reached it, but only beyond the step budget from q_prev
     evaluations: int = 0
+    skipped: list[float] | None = None  # q7 values not solved: each candidate there is beyond the budget
 
 
 class GeofikIK:
@@ -100,13 +101,23 @@ class GeofikIK:
         return geofikpy.franka_fk(list(q_arm), "F") @ self.T_flange_tool
 
     # -- scoring -----------------------------------------------------------------------------------
-    def _evaluate(self, t: _Target, q7: float, q_prev: list[float], best: _Best) -> tuple[float, tuple | None]:
+    def _evaluate(self, t: _Target, q7: float, q_prev: list[float], best: _Best,
+                  lazy: bool = True) -> tuple[float, tuple | None]:
         """(best J over the verified solutions at this q7 (_INVALID if none), its (S, continuity
         distance) or None); updates `best`.
 
         Plain-float loops: with ≤ 8 candidates of 7 joints, numpy's per-call overhead costs more
         than the arithmetic, and this runs ~4 times per tracking frame.
         """
+        budget = self._budget
+        if lazy and budget is not None and abs(q7 - q_prev[6]) > budget:
+            # GeoFIK's solutions at q7 have q[6] = q7 exactly, so each is beyond the step budget and
+            # none can be chosen: solved later only if the solve ends with nothing, for its reason.
+            # (With the budget most of the grid is such q7s: this took 90 % of the arm's solves.)
+            if best.skipped is None:
+                best.skipped = []
+            best.skipped.append(q7)
+            return _INVALID, None
         best.evaluations += 1
         if not t.reachable(q7):
             return _INVALID, None
@@ -124,7 +135,6 @@ class GeofikIK:
             if err is None:
                 best.fk_mismatch = True
                 continue
-            budget = self._budget
             if budget is not None and max(abs(v - a) for v, a in zip(q, q_prev, strict=True)) > budget:
                 best.far_branch = True  # another branch: not a candidate while the arm is continuous
                 continue
@@ -236,8 +246,15 @@ class GeofikIK:
     def _solve(self, T_base_tool: np.ndarray, q_prev: np.ndarray, q7_prev: float | None) -> ArmSolution:
         T_E = T_base_tool @ self.T_tool_E
         t = _Target(T_E, T_E @ self._T_E_flange)
-        best, grid = self._search(t, list(map(float, q_prev)), q7_prev)
+        q_prev_l = list(map(float, q_prev))
+        best, grid = self._search(t, q_prev_l, q7_prev)
         if best.q is None:
+            # Why nothing was found, as if every q7 had been solved: a far branch anywhere outranks
+            # the other reasons, so the skipped q7s are solved only until one shows.
+            for q7 in best.skipped or ():
+                if best.far_branch:
+                    break
+                self._evaluate(t, q7, q_prev_l, best, lazy=False)
             if best.far_branch:
                 reason = pb.HOLD_BRANCH_SEAM
             elif best.fk_mismatch:
