@@ -75,6 +75,10 @@ class SimBackend(EmbodiedBackend):
         self._flange = m.body(self.robot.spec.arm.flange_link).id
         base = self.robot.spec.arm.base_link
         self._base = m.body(base).id if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, base) >= 0 else 0
+        # A base welded to the world never moves: its inverse is taken once a start, not every tick
+        # (np.linalg.solve each millisecond was a third of a replay's control loop).
+        self._base_static = bool(self._base) and int(m.body_weldid[self._base]) == 0
+        self._T_base_world: np.ndarray | None = None
         self._t0_ns = 0
         # The device clock: host monotonic at start + sim time, like a robot synced to this host;
         # lockstep collection sets this, and the device clock is the sim's alone.
@@ -96,6 +100,7 @@ class SimBackend(EmbodiedBackend):
             d.qpos[self._arm_qadr] = self.config.q_arm_start
             d.ctrl[self._arm_act] = self.config.q_arm_start
         mujoco.mj_forward(m, d)
+        self._T_base_world = None
         if self.config.cube_seed is not None:
             scene = self.cube_scene()
             place_cube(m, d, scene, cube_start(scene, self.config.cube_seed))
@@ -122,10 +127,15 @@ class SimBackend(EmbodiedBackend):
         T[:3, 3] = d.xpos[self._flange]
         T[3] = _BOTTOM_ROW
         if self._base:  # the arm's base is not the world (a URDF rooted in another link)
-            B = np.eye(4)
-            B[:3, :3] = d.xmat[self._base].reshape(3, 3)
-            B[:3, 3] = d.xpos[self._base]
-            T = np.linalg.solve(B, T)
+            B = self._T_base_world
+            if B is None or not self._base_static:
+                R, p = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
+                B = np.eye(4)
+                B[:3, :3] = R.T
+                B[:3, 3] = -R.T @ p
+                if self._base_static:
+                    self._T_base_world = B
+            T = B @ T
         return Reading(
             q=d.qpos[self._arm_qadr].copy(), dq=d.qvel[self._arm_dadr].copy(),
             tau=d.actuator_force[self._arm_act].copy(), T_base_ee=T,
