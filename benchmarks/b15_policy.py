@@ -43,6 +43,10 @@ from benchmarks._common import emitter  # noqa: E402
 BIN = Path(sys.executable).parent
 REPO = {False: "bench/b15_cube_state", True: "bench/b15_cube_visual"}  # by whether the policy sees cameras
 NORMALISE_ENV = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}'
+# Diffusion clips each denoised sample to [-1, 1] (clip_sample): its actions must be min-max
+# normalised, as LeRobot's default for it has them. With mean-std they were cut at one standard
+# deviation, and in a first run (11 000 steps) the hand never reached the cube on any seed.
+NORMALISE = {"diffusion": '{"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}'}
 POLICY_ARGS = {
     # A short CPU run: a higher learning rate than ACT's 1e-5, chunks of one second re-planned
     # every third of one, and a small model (1.1 M parameters): at 7.4 M (d=256, 4 layers) a step of
@@ -99,7 +103,7 @@ def collect(out: Path, n: int, first: int, workers: int, log: Path) -> list[dict
 def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, log: Path) -> dict:
     """lerobot-train until done or `minutes` of wall time; the newest complete checkpoint."""
     args = [BIN / "lerobot-train", f"--dataset.repo_id={REPO[policy in VISUAL]}", f"--dataset.root={dataset}", "--policy.device=cpu",
-            "--policy.push_to_hub=false", f"--policy.normalization_mapping={NORMALISE_ENV}", "--num_workers=0",
+            "--policy.push_to_hub=false", f"--policy.normalization_mapping={NORMALISE.get(policy, NORMALISE_ENV)}", "--num_workers=0",
             "--wandb.enable=false", f"--output_dir={out}", "--seed=0"]
     if quick:
         visual = POLICY_ARGS[policy][-2:] if policy in VISUAL else []
