@@ -47,6 +47,7 @@ NORMALISE_ENV = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", 
 # normalised, as LeRobot's default for it has them. With mean-std they were cut at one standard
 # deviation, and in a first run (11 000 steps) the hand never reached the cube on any seed.
 NORMALISE = {"diffusion": '{"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}'}
+VISUAL_ARGS = ["--policy.pretrained_backbone_weights=null", "--dataset.video_backend=pyav"]
 POLICY_ARGS = {
     # A short CPU run: a higher learning rate than ACT's 1e-5, chunks of one second re-planned
     # every third of one, and a small model (1.1 M parameters): at 7.4 M (d=256, 4 layers) a step of
@@ -66,8 +67,7 @@ POLICY_ARGS = {
     "act_visual": ["--policy.type=act", "--policy.optimizer_lr=1e-4", "--policy.chunk_size=30",
                    "--policy.n_action_steps=10", "--policy.dim_model=128", "--policy.n_heads=4",
                    "--policy.dim_feedforward=512", "--policy.n_encoder_layers=2", "--policy.n_vae_encoder_layers=2",
-                   "--policy.n_decoder_layers=1", "--policy.pretrained_backbone_weights=null",
-                   "--dataset.video_backend=pyav"],
+                   "--policy.n_decoder_layers=1", *VISUAL_ARGS],
 }
 VISUAL = {"act_visual"}  # policies that observe the cameras (and not the cube's pose)
 CAMERAS = ("overhead", "third_person", "wrist")
@@ -106,8 +106,7 @@ def train(dataset: Path, out: Path, policy: str, minutes: float, quick: bool, lo
             "--policy.push_to_hub=false", f"--policy.normalization_mapping={NORMALISE.get(policy, NORMALISE_ENV)}", "--num_workers=0",
             "--wandb.enable=false", f"--output_dir={out}", "--seed=0"]
     if quick:
-        visual = POLICY_ARGS[policy][-2:] if policy in VISUAL else []
-        args += [*QUICK_ACT, *visual, "--steps=2", "--batch_size=2", "--save_freq=2"]
+        args += [*QUICK_ACT, *(VISUAL_ARGS if policy in VISUAL else []), "--steps=2", "--batch_size=2", "--save_freq=2"]
     else:
         args += [*POLICY_ARGS[policy], "--steps=1000000", "--batch_size=16", "--save_freq=1000", f"--log_freq={LOG_FREQ}"]
     t0 = time.monotonic()

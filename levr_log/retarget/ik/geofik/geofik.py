@@ -23,7 +23,7 @@ T_tool,E = T_flange,toolⁱⁿᵛ · T_flange,E.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import geofikpy
 import numpy as np
@@ -63,7 +63,7 @@ class _Best:
     fk_mismatch: bool = False  # ... and some passed the limits but missed the pose
     far_branch: bool = False  # ... and some reached it, but only beyond the step budget from q_prev
     evaluations: int = 0
-    skipped: list[float] | None = None  # q7 values not solved: each candidate there is beyond the budget
+    skipped: list[float] = field(default_factory=list)  # q7s not solved: every candidate there is beyond the budget
 
 
 class GeofikIK:
@@ -114,8 +114,6 @@ class GeofikIK:
             # GeoFIK's solutions at q7 have q[6] = q7 exactly, so each is beyond the step budget and
             # none can be chosen: solved later only if the solve ends with nothing, for its reason.
             # (With the budget most of the grid is such q7s: this took 90 % of the arm's solves.)
-            if best.skipped is None:
-                best.skipped = []
             best.skipped.append(q7)
             return _INVALID, None
         best.evaluations += 1
@@ -251,7 +249,7 @@ class GeofikIK:
         if best.q is None:
             # Why nothing was found, as if every q7 had been solved: a far branch anywhere outranks
             # the other reasons, so the skipped q7s are solved only until one shows.
-            for q7 in best.skipped or ():
+            for q7 in best.skipped:
                 if best.far_branch:
                     break
                 self._evaluate(t, q7, q_prev_l, best, lazy=False)
