@@ -82,6 +82,7 @@ class Teleop:
         self._seq = 0
         self._with_hand = (client.hand_dof if client is not None else pipeline.robot.ee_dof) > 0
         self._robot_down_until = 0.0
+        self._stream_t0_ns: int | None = None  # FOLLOW times count from the first one sent
         self.last_error = ""
         self._client_lock = threading.Lock()  # the client is one connection: one user at a time
         self._mailbox: tuple | None = None
@@ -229,12 +230,18 @@ class Teleop:
             self.counters["offered"] += 1
             self.counters["not_sent/closing"] += 1
             return
-        self._send(msg, mono_ns, retargeted, q_arm, q_hand if self._with_hand else None)
+        # A limited path says how it moves through each target: the robot follows it (FOLLOW) instead
+        # of stopping at every target and trailing by the braking distance.
+        path = None
+        if len(arm.velocity) == len(arm.names) and getattr(self.client, "follows", False):
+            path = (arm.source_log_time_ns, _by_name(arm.names, arm.velocity, robot.arm_joints),
+                    _by_name(arm.names, arm.acceleration, robot.arm_joints))
+        self._send(msg, mono_ns, retargeted, q_arm, q_hand if self._with_hand else None, path)
 
-    def _send(self, msg: pb.HandTracking, mono_ns: int, retargeted: int, q_arm, q_hand) -> None:
+    def _send(self, msg: pb.HandTracking, mono_ns: int, retargeted: int, q_arm, q_hand, path=None) -> None:
         """Hand the targets to the sender thread (never blocks on the robot)."""
         item = (msg.recv_mono_ns or mono_ns, msg.parsed_mono_ns or msg.recv_mono_ns or mono_ns, retargeted,
-                q_arm, q_hand)
+                q_arm, q_hand, path)
         with self._cv:
             self.counters["offered"] += 1
             if self._closing:
@@ -265,12 +272,18 @@ class Teleop:
                     self._sending = False
                     self._cv.notify_all()
 
-    def _send_now(self, recv: int, parsed: int, retargeted: int, q_arm, q_hand) -> None:
+    def _send_now(self, recv: int, parsed: int, retargeted: int, q_arm, q_hand, path) -> None:
         if time.monotonic() < self._robot_down_until:
             self.counters["failed/robot"] += 1  # still backing off: this frame is not sent
             return
         try:
-            reply = self.client.set_all(q_arm, q_hand).line()
+            if path is None:
+                reply = self.client.set_all(q_arm, q_hand).line()
+            else:
+                if self._stream_t0_ns is None:
+                    self._stream_t0_ns = path[0]  # the stream's clock starts here: exact intervals
+                reply = self.client.follow((path[0] - self._stream_t0_ns) / 1e9, q_arm, path[1], path[2],
+                                           q_hand).line()
         except RobotRefused as e:
             reply = f"ERROR {e}"
             self.counters["refused"] += 1
@@ -294,6 +307,10 @@ class Teleop:
             cmd = pb.JointCommand(group=group, names=names, position=np.asarray(q).tolist(), source="teleop",
                                   recv_mono_ns=recv, parsed_mono_ns=parsed, retargeted_mono_ns=retargeted,
                                   sent_mono_ns=sent, reply=reply, sequence=seq)
+            if group == "arm" and path is not None:
+                cmd.velocity.extend(path[1].tolist())
+                cmd.acceleration.extend(path[2].tolist())
+                cmd.stream_time_ns = path[0]
             self.recorder.put(topic, cmd, sent)
         self.counters["sent"] += 1
         self.latency.recv_to_sent_ns.append(sent - recv)

@@ -26,6 +26,11 @@ class Actions:
     source: Path  # the file the actions came from
     robot: Robot  # the embodiment they are for
     task: str = ""
+    # The arm's velocity (rad/s) and acceleration (rad/s²) at each action, when its retargeting
+    # limited the path (`arm.within_limits`): a robot then follows the path (FOLLOW) instead of
+    # stopping at each action.
+    dq_arm: np.ndarray | None = None
+    ddq_arm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -61,12 +66,16 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
     with SessionReader([session]) as r:
         task = next((m.msg.text for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.TASK), "")
     with SessionReader([source]) as r:
-        arm_t, arm_q, hand_t, hand_q = [], [], [], []
+        arm_t, arm_q, hand_t, hand_q, arm_dq, arm_ddq = [], [], [], [], [], []
         for m in r.messages([topics.RETARGET_ARM, topics.RETARGET_HAND]):
             msg = m.msg
             if m.topic == topics.RETARGET_ARM:
                 arm_t.append(m.log_time_ns)
-                arm_q.append(_by_name(msg.names, msg.position, robot.arm_joints, f"{source}: /retarget/arm"))
+                where = f"{source}: /retarget/arm"
+                arm_q.append(_by_name(msg.names, msg.position, robot.arm_joints, where))
+                if len(msg.velocity) == len(msg.names) == len(msg.acceleration):
+                    arm_dq.append(_by_name(msg.names, msg.velocity, robot.arm_joints, where))
+                    arm_ddq.append(_by_name(msg.names, msg.acceleration, robot.arm_joints, where))
             elif msg.side in (0, 2):  # the robot's hand is a right hand
                 hand_t.append(m.log_time_ns)
                 hand_q.append(_by_name(msg.names, msg.position, robot.ee_joints, f"{source}: /retarget/hand"))
@@ -81,4 +90,6 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
         hand[idx < 0] = hand[idx >= 0][0] if (idx >= 0).any() else robot.home_ee
     else:
         hand = np.tile(np.asarray(robot.home_ee), (len(t), 1))
-    return Actions(t, np.array(arm_q), hand, bool(hand_t), source, robot, task)
+    path = len(arm_dq) == len(arm_t)
+    return Actions(t, np.array(arm_q), hand, bool(hand_t), source, robot, task,
+                   np.array(arm_dq) if path else None, np.array(arm_ddq) if path else None)

@@ -19,6 +19,7 @@ from levr_log.replay.result import ReplayResult
 from levr_log.replay.tracking import TrackingAccumulator
 from levr_log.robot.backends.sim import SimBackend, SimConfig
 from levr_log.robot.control import ControlLoop
+from levr_log.robot.follow import StreamState
 
 CAMERAS = SCENE_CAMERAS
 FPS = 30
@@ -77,6 +78,8 @@ def replay_mujoco(
             raise UserError(f"the move to the first pose did not finish in {MAX_MOVE_S:g} s of simulated time")
 
     due = action_ticks(actions, speed, loop.period_s)
+    # The path's velocities hold at its own pace only: at another speed each action is reached at rest.
+    follow = actions.dq_arm is not None and speed == 1.0
     settle = round(SETTLE_S / loop.period_s)
     n_ticks = int(due[-1]) + settle
     frames = frame_ticks(n_ticks, FPS, loop.period_s) if render and cameras else np.zeros(0, np.int64)
@@ -125,7 +128,11 @@ def replay_mujoco(
                 track.add(cmd, measured)
                 servo.add(setpoint, measured)
             while i < n and due[i] <= k:
-                loop.submit(0, actions.q_arm[i], actions.q_hand[i])
+                if follow:
+                    loop.follow(0, StreamState(float(actions.t_ns[i] - actions.t_ns[0]) / 1e9, actions.q_arm[i],
+                                               actions.dq_arm[i], actions.ddq_arm[i]), actions.q_hand[i])
+                else:
+                    loop.submit(0, actions.q_arm[i], actions.q_hand[i])
                 cmd = np.concatenate([actions.q_arm[i], actions.q_hand[i]])
                 if rec:
                     rec.command(t_s, actions.q_arm[i], actions.q_hand[i], "replay")

@@ -48,20 +48,30 @@ class RateLimiter:
         return self._q.copy()
 
 
-class TrajectoryLimiter:
-    """Joint targets within the velocity, acceleration and jerk limits, the joints synchronised: at
-    each frame, Ruckig's time-optimal trajectory from the current state to rest at the input, sampled
-    the frame's time later — what the reference robot server's 1 kHz Ruckig does with the same
-    targets, evaluated at the frames. Joint by joint rate limits (RateLimiter) let a saturated
-    shoulder lag while the wrist goes on, so the tool leaves the operator's path; and a path without
-    a jerk limit shakes a grasped cube loose (both measured on `levr collect` seed 1003)."""
+# The stream is planned a little inside the limits so that a follower running at the full limits can
+# join two consecutive states in exactly their interval: the time-optimal stream rides its jerk limit,
+# and Ruckig, asked to reach a state that only a profile *at* the limit reaches in time, misses that
+# boundary profile and returns one a hundred times longer (measured on collected sessions: 1 104 of
+# 1 110 joins; none with a 5 % margin).
+STREAM_LIMIT_FRACTION = 0.95
 
-    def __init__(self, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray) -> None:
+
+class TrajectoryLimiter:
+    """Joint targets within the velocity, acceleration and jerk limits (at STREAM_LIMIT_FRACTION of
+    them), the joints synchronised: at each frame, Ruckig's time-optimal trajectory from the current
+    state to rest at the input, sampled the frame's time later. `state` is where that trajectory is
+    then (position, velocity, acceleration): what a server needs to follow the targets instead of
+    stopping at each (levr_log/robot/follow.py). Joint by joint rate limits (RateLimiter) let a
+    saturated shoulder lag while the wrist goes on, so the tool leaves the operator's path; and a path
+    without a jerk limit shakes a grasped cube loose (both measured on `levr collect` seed 1003)."""
+
+    def __init__(self, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray,
+                 fraction: float = STREAM_LIMIT_FRACTION) -> None:
         n = len(v_max)
         self._otg, self._inp, self._traj = Ruckig(n), InputParameter(n), Trajectory(n)
-        self._inp.max_velocity = np.asarray(v_max, float).tolist()
-        self._inp.max_acceleration = np.asarray(a_max, float).tolist()
-        self._inp.max_jerk = np.asarray(j_max, float).tolist()
+        self._inp.max_velocity = (fraction * np.asarray(v_max, float)).tolist()
+        self._inp.max_acceleration = (fraction * np.asarray(a_max, float)).tolist()
+        self._inp.max_jerk = (fraction * np.asarray(j_max, float)).tolist()
         self._inp.target_velocity = [0.0] * n
         self._inp.target_acceleration = [0.0] * n
         self.reset()
@@ -88,6 +98,11 @@ class TrajectoryLimiter:
         self._inp.current_position, self._inp.current_velocity, self._inp.current_acceleration = p, v, a
         self._q = np.array(p)
         return self._q.copy()
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position rad, velocity rad/s, acceleration rad/s²) of the last target."""
+        i = self._inp
+        return np.array(i.current_position), np.array(i.current_velocity), np.array(i.current_acceleration)
 
     def _plan(self) -> bool:
         return plan_within_limits(lambda: self._otg.calculate(self._inp, self._traj), self._inp) in (

@@ -55,6 +55,7 @@ class RetargetPipeline:
         lim = self.robot.arm_limits
         self._limiter = TrajectoryLimiter(lim.v_max, lim.a_max, lim.j_max) if params.arm.within_limits else None
         self.counters: Counter[str] = Counter()
+        self._t0_ns: int | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -119,7 +120,11 @@ class RetargetPipeline:
         if self._limiter is not None:
             # Solved or held, the command moves towards the last solution within the arm's limits: a
             # hold brakes to rest instead of stopping dead.
-            self._q_arm = self._limiter(self._q_ik, t_ns / 1e9)
+            # Seconds since this pipeline's first frame: a log time in seconds (~1.8e9) keeps only
+            # 0.2 µs, and a follower joins the limited states in exactly their interval.
+            if self._t0_ns is None:
+                self._t0_ns = t_ns
+            self._q_arm = self._limiter(self._q_ik, (t_ns - self._t0_ns) / 1e9)
         t2 = time.thread_time_ns()
         return [
             (topics.RETARGET_ARM, self._arm_msg(arm, target, t_ns, t1 - t0)),
@@ -170,6 +175,10 @@ class RetargetPipeline:
     def _arm_msg(self, s: ArmSolution, target, t_ns: int, compute_ns: int) -> pb.ArmRetarget:
         m = pb.ArmRetarget(names=self._arm_names, position=self._q_arm.tolist(), hold=s.hold,
                            source_log_time_ns=t_ns, compute_ns=compute_ns, grid_search=s.grid_search)
+        if self._limiter is not None:
+            _, v, a = self._limiter.state()
+            m.velocity.extend(v.tolist())
+            m.acceleration.extend(a.tolist())
         if target is not None:
             m.target_position.extend(target.p_tool_base.tolist())
             m.target_quaternion.extend(target.q_tool_base.tolist())

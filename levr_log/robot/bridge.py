@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
 
+from levr_log.robot.follow import Follower, StreamState
 from levr_log.robot.limits import JointLimits, plan_within_limits
 
 
@@ -33,6 +34,9 @@ class Bridge:
         self.target: np.ndarray | None = None
         self.stopping = False
         self._active = False
+        self._follower = Follower(limits) if n else None
+        self.following = False
+        self._now_s = 0.0  # this bridge's own clock: periods stepped
         self._apply(limits)
 
     def _apply(self, limits: JointLimits) -> None:
@@ -48,12 +52,29 @@ class Bridge:
         self.dq = np.zeros_like(self.q)
         self.ddq = np.zeros_like(self.q)
         self.target, self.stopping, self._active = None, False, False
+        self._end_follow()
         self._apply(self.limits)
+
+    def follow(self, state: StreamState) -> None:
+        """Pass through `state` (a stream's timed target, validated) `FOLLOW_DELAY_S` after its
+        time, joined to the states before it (levr_log/robot/follow.py)."""
+        if self._follower is None:
+            return
+        if not self.following:
+            self._follower.reset()
+        if self._follower.push(self._now_s, state, self.q, self.dq, self.ddq):
+            self.target, self.stopping, self._active, self.following = None, False, True, True
+
+    def _end_follow(self) -> None:
+        if self.following:
+            self.following, self._active = False, False  # so the next plan starts from the setpoint
+            self._follower.reset()
 
     def set_target(self, q_target: np.ndarray, scale: float = 1.0) -> None:
         """Reach `q_target` at rest, within the limits scaled by `scale`."""
         if not self.limits.dof:
             return
+        self._end_follow()
         self._sync_input()
         self._inp.control_interface = ControlInterface.Position
         self._inp.target_position = np.asarray(q_target, dtype=float).tolist()
@@ -65,6 +86,7 @@ class Bridge:
 
     def stop(self) -> None:
         """Controlled stop: ramp velocity to zero within the limits, then hold where it came to rest."""
+        self._end_follow()
         if self._otg is None or (not self._active and not self.dq.any()):
             self.target, self.stopping = None, False
             return
@@ -100,6 +122,13 @@ class Bridge:
 
     def step(self) -> None:
         """Advance one period; `q`, `dq`, `ddq` are the new setpoint."""
+        self._now_s += self.dt_s
+        if self.following:
+            sp = self._follower.sample(self._now_s)
+            if sp is not None:
+                self.q, self.dq, self.ddq = sp
+                return
+            self.stop()  # the stream ran dry: a controlled stop from where it got to
         if not self._active:
             return
         result = plan_within_limits(lambda: self._otg.update(self._inp, self._out), self._inp)

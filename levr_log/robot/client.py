@@ -288,6 +288,24 @@ class RobotClient:
         hand = checked(q_hand, self.hand_dof, "hand")
         return self._ok(P.request_line("SET_ALL", np.concatenate([arm, hand])))
 
+    @property
+    def follows(self) -> bool:
+        """Whether the server takes FOLLOW (else `follow` sends positions)."""
+        return "follow" in self.info.caps
+
+    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object,
+               q_hand: object | None = None) -> P.Ok:
+        """Pass the arm through position `q_arm` with velocity `dq_arm` and acceleration `ddq_arm`,
+        stamped `t_s` on this sender's clock (only intervals matter), and the hand to `q_hand`; a
+        server that cannot follow (no `follow` cap: the reference) gets the positions (`set_all`)."""
+        if not self.follows:
+            return self.set_all(q_arm, q_hand)
+        parts = [np.array([t_s], dtype=float), checked(q_arm, self.arm_dof, "arm"),
+                 checked(dq_arm, self.arm_dof, "arm velocity"), checked(ddq_arm, self.arm_dof, "arm acceleration")]
+        if self.hand_dof:
+            parts.append(checked(q_hand, self.hand_dof, "hand"))
+        return self._ok(P.request_line("FOLLOW", np.concatenate(parts)))
+
     def get_hand_state(self) -> P.HandState:
         self._need("hand", "report a hand")
         return self._parse(lambda s: P.parse_hand_state(s, self.hand_dof), self.request("GET_HAND_STATE"))

@@ -21,6 +21,7 @@ import numpy as np
 
 from levr_log.robot.backends.base import Backend, Reading
 from levr_log.robot.bridge import Bridge
+from levr_log.robot.follow import StreamState
 from levr_log.robot.limits import MOVE_TO_START_SCALE, JointLimits
 from levr_log.robot.protocol import SimSample, StreamSample
 
@@ -87,6 +88,7 @@ class ControlLoop:
         self.event_sinks: list[Callable[[LoopEvent], None]] = []
         self._lock = threading.Lock()
         self._pending_arm: np.ndarray | None = None
+        self._pending_follow: list[StreamState] = []  # every state counts, in order: not newest-wins
         self._pending_hand: np.ndarray | None = None
         self._pending_hold: str | None = None
         self._pending_move: tuple[np.ndarray, _Move] | None = None
@@ -136,6 +138,17 @@ class ControlLoop:
         with self._lock:
             if arm is not None:
                 self._pending_arm = np.array(arm, dtype=float)
+                self._pending_follow = []
+            if hand is not None:
+                self._pending_hand = np.array(hand, dtype=float)
+            self._owner = owner
+            self._last_cmd_mono = time.monotonic()
+
+    def follow(self, owner: int, state: StreamState, hand: np.ndarray | None = None) -> None:
+        """A timed arm state from connection `owner` (validated) to pass through, and a hand target."""
+        with self._lock:
+            self._pending_follow.append(state)
+            self._pending_arm = None
             if hand is not None:
                 self._pending_hand = np.array(hand, dtype=float)
             self._owner = owner
@@ -146,6 +159,7 @@ class ControlLoop:
         with self._lock:
             self._pending_move = (np.array(q, dtype=float), move)
             self._pending_arm = None
+            self._pending_follow = []
             self._owner = owner
             self._last_cmd_mono = time.monotonic()
         return move
@@ -154,6 +168,7 @@ class ControlLoop:
         with self._lock:
             self._pending_hold = reason
             self._pending_arm = self._pending_hand = None
+            self._pending_follow = []
             self._owner = None
 
     def owner_gone(self, owner: int) -> None:
@@ -211,8 +226,10 @@ class ControlLoop:
         """One period: take requests, watchdog, Ruckig, command, step, publish."""
         with self._lock:
             arm, hand = self._pending_arm, self._pending_hand
-            hold, move = self._pending_hold, self._pending_move
+            hold, move, follow = self._pending_hold, self._pending_move, self._pending_follow
             self._pending_arm = self._pending_hand = self._pending_hold = self._pending_move = None
+            if follow:
+                self._pending_follow = []
             silent = (self._owner is not None and self._move is None and move is None
                       and self.watchdog_s != math.inf
                       and time.monotonic() - self._last_cmd_mono > self.watchdog_s)
@@ -232,6 +249,13 @@ class ControlLoop:
         if arm is not None:
             self._end_move(False)
             self._arm_target(arm)
+        if follow:
+            self._end_move(False)
+            if self.backend.smooths_arm:  # the device plans its own path: it gets positions
+                self._arm_target(follow[-1].q)
+            else:
+                for state in follow:
+                    self.arm.follow(state)
         if hand is not None:
             self.hand.set_target(hand)
         self.arm.step()

@@ -21,9 +21,9 @@ UNKNOWN = "Unknown command"  # the reference server's exact text, which clients 
 REFERENCE_COMMANDS = ("GET_STATE", "SET_POSITION", "MOVE_TO_START", "STOP", "DISCONNECT")
 EXTENSION_COMMANDS = (
     "HELLO", "AUTH", "LIMITS", "GET_HAND_STATE", "SET_HAND", "SET_ALL", "SIM_QPOS", "SIM_SCENE", "SUBSCRIBE",
-    "UNSUBSCRIBE",
+    "UNSUBSCRIBE", "FOLLOW",
 )
-CAPS = ("hand", "stream", "limits", "all")
+CAPS = ("hand", "stream", "limits", "all", "follow")
 SIM_CAP = "sim"  # a simulated backend: SIM_QPOS, SIM_SCENE and SIM lines in a subscription
 
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
@@ -45,7 +45,14 @@ class Request:
         return self.values[:self.arm_dof]
 
     def hand(self) -> np.ndarray:
+        if self.command == "FOLLOW":
+            return self.values[1 + 3 * self.arm_dof:]
         return self.values[self.arm_dof:] if self.command == "SET_ALL" else self.values
+
+    def arm_state(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """FOLLOW's (time s, position rad, velocity rad/s, acceleration rad/s²) of the arm."""
+        v, a = self.values, self.arm_dof
+        return float(v[0]), v[1:1 + a], v[1 + a:1 + 2 * a], v[1 + 2 * a:1 + 3 * a]
 
 
 @dataclass(frozen=True)
@@ -174,12 +181,15 @@ def fmt(*arrays: np.ndarray) -> str:
 
 
 def request_line(command: str, values: np.ndarray | None = None, text: str = "") -> str:
-    """One request line without its newline."""
+    """One request line without its newline. FOLLOW's numbers go out exact (the shortest decimal
+    that reads back as the same double): its states are joined in exactly their interval, and a
+    state rounded to 1e-6 is off its own path by more than the jerk limit can absorb in 14 ms."""
     parts = [command]
     if text:
         parts.append(text)
     if values is not None and np.asarray(values).size:
-        parts.append(fmt(values))
+        parts.append(" ".join(map(repr, np.asarray(values, dtype=float).ravel().tolist())) if command == "FOLLOW"
+                     else fmt(values))
     return " ".join(parts)
 
 
@@ -255,7 +265,7 @@ def value_count(command: str, hand_dof: int, arm_dof: int = ARM_DOF) -> int | No
     """How many numbers a request carries (None: it carries a word, not numbers)."""
     return {
         "SET_POSITION": arm_dof, "MOVE_TO_START": arm_dof, "SET_HAND": hand_dof,
-        "SET_ALL": arm_dof + hand_dof, "SUBSCRIBE": 1,
+        "SET_ALL": arm_dof + hand_dof, "SUBSCRIBE": 1, "FOLLOW": 1 + 3 * arm_dof + hand_dof,
     }.get(command, 0 if command in REFERENCE_COMMANDS + EXTENSION_COMMANDS else None)
 
 

@@ -24,6 +24,7 @@ from levr_log.errors import UserError
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.robot import protocol as P
 from levr_log.robot.control import ControlLoop, Tick
+from levr_log.robot.follow import StreamState, check_state
 from levr_log.robot.statelog import StateLog
 
 MAX_BAD_SECRETS = 3
@@ -254,6 +255,29 @@ class _Connection:
         return ok.line()
 
     do_set_position = do_set_hand = do_set_all = _set
+
+    def do_follow(self, req: P.Request, recv_ns: int) -> str:
+        t_s, q, dq, ddq = req.arm_state()
+        clamp = self.server.config.clamp
+        try:
+            state, names = check_state(self.loop.arm_limits, StreamState(t_s, q, dq, ddq), clamp)
+            hand, n2 = self.loop.hand_limits.check(req.hand(), clamp) if self.loop.hand_limits.dof else (None, ())
+        except OutOfLimits as e:
+            self._log_follow(req, q, None, P.error_line(str(e)), recv_ns)
+            raise P.ProtocolError(str(e)) from None
+        self.loop.follow(self.cid, state, hand)
+        ok = P.Ok(names + n2).line()
+        self._log_follow(req, state.q, hand, ok, recv_ns)
+        return ok
+
+    def _log_follow(self, req: P.Request, arm, hand, reply: str, recv_ns: int) -> None:
+        log = self.server.log
+        if log is None:
+            return
+        seq = next(self.server._seq)
+        log.command("arm", arm, "received", reply, recv_ns, seq)
+        if self.loop.hand_limits.dof:
+            log.command("hand", req.hand() if hand is None else hand, "received", reply, recv_ns, seq)
 
     def do_move_to_start(self, req: P.Request, recv_ns: int) -> str:
         arm, _, ok = self._targets(req)

@@ -51,6 +51,7 @@ from levr_log.robot.backends.sim import SimBackend, SimConfig
 from levr_log.robot.backends.sim.task import FAILURE, SUCCESS, Outcome, OutcomeWatch, cube_yaw_rad
 from levr_log.robot.client import RobotRefused, checked
 from levr_log.robot.control import ControlLoop, Tick
+from levr_log.robot.follow import StreamState, check_state
 
 COLLECT_METADATA = "levr.collect"
 TASK = "pick the orange cube and put it in the blue bin"
@@ -136,6 +137,25 @@ class _LoopClient:
         except OutOfLimits as e:
             raise RobotRefused(str(e)) from None
         self.loop.submit(1, arm, hand)
+        self.last_sent_mono_ns = self._now_ns()
+        return P.Ok()
+
+    follows = True
+
+    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object,
+               q_hand: object | None = None) -> P.Ok:
+        values = [np.array([t_s]), checked(q_arm, self.arm_dof, "arm"), checked(dq_arm, self.arm_dof, "arm velocity"),
+                  checked(ddq_arm, self.arm_dof, "arm acceleration")]
+        if self.hand_dof:
+            values.append(checked(q_hand, self.hand_dof, "hand"))
+        req = P.parse_request(P.request_line("FOLLOW", np.concatenate(values)), self.hand_dof, self.arm_dof)
+        t, q, dq, ddq = req.arm_state()
+        try:
+            state, _ = check_state(self.loop.arm_limits, StreamState(t, q, dq, ddq), False)
+            hand = self.loop.hand_limits.check(req.hand(), False)[0] if self.hand_dof else None
+        except OutOfLimits as e:
+            raise RobotRefused(str(e)) from None
+        self.loop.follow(1, state, hand)
         self.last_sent_mono_ns = self._now_ns()
         return P.Ok()
 

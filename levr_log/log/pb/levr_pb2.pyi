@@ -179,7 +179,7 @@ class JointState(_message.Message):
     def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., effort_unit: _Optional[str] = ..., ee_pose: _Optional[_Iterable[float]] = ..., device_time_ns: _Optional[int] = ..., tick: _Optional[int] = ...) -> None: ...
 
 class JointCommand(_message.Message):
-    __slots__ = ("group", "names", "position", "source", "recv_mono_ns", "parsed_mono_ns", "retargeted_mono_ns", "sent_mono_ns", "reply", "sequence")
+    __slots__ = ("group", "names", "position", "source", "recv_mono_ns", "parsed_mono_ns", "retargeted_mono_ns", "sent_mono_ns", "reply", "sequence", "velocity", "acceleration", "stream_time_ns")
     GROUP_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -190,6 +190,9 @@ class JointCommand(_message.Message):
     SENT_MONO_NS_FIELD_NUMBER: _ClassVar[int]
     REPLY_FIELD_NUMBER: _ClassVar[int]
     SEQUENCE_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    STREAM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
     group: str
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -200,7 +203,10 @@ class JointCommand(_message.Message):
     sent_mono_ns: int
     reply: str
     sequence: int
-    def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., source: _Optional[str] = ..., recv_mono_ns: _Optional[int] = ..., parsed_mono_ns: _Optional[int] = ..., retargeted_mono_ns: _Optional[int] = ..., sent_mono_ns: _Optional[int] = ..., reply: _Optional[str] = ..., sequence: _Optional[int] = ...) -> None: ...
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    acceleration: _containers.RepeatedScalarFieldContainer[float]
+    stream_time_ns: int
+    def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., source: _Optional[str] = ..., recv_mono_ns: _Optional[int] = ..., parsed_mono_ns: _Optional[int] = ..., retargeted_mono_ns: _Optional[int] = ..., sent_mono_ns: _Optional[int] = ..., reply: _Optional[str] = ..., sequence: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., stream_time_ns: _Optional[int] = ...) -> None: ...
 
 class SimState(_message.Message):
     __slots__ = ("tick", "sim_time_ns", "device_time_ns", "qpos")
@@ -215,7 +221,7 @@ class SimState(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., device_time_ns: _Optional[int] = ..., qpos: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class ArmRetarget(_message.Message):
-    __slots__ = ("names", "position", "hold", "source_log_time_ns", "target_position", "target_quaternion", "position_error_mm", "orientation_error_deg", "q7", "manipulability", "objective", "branch", "limit_hits", "clamped", "grid_search", "compute_ns")
+    __slots__ = ("names", "position", "hold", "source_log_time_ns", "target_position", "target_quaternion", "position_error_mm", "orientation_error_deg", "q7", "manipulability", "objective", "branch", "limit_hits", "clamped", "grid_search", "compute_ns", "velocity", "acceleration")
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
@@ -232,6 +238,8 @@ class ArmRetarget(_message.Message):
     CLAMPED_FIELD_NUMBER: _ClassVar[int]
     GRID_SEARCH_FIELD_NUMBER: _ClassVar[int]
     COMPUTE_NS_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
     hold: HoldReason
@@ -248,7 +256,9 @@ class ArmRetarget(_message.Message):
     clamped: bool
     grid_search: bool
     compute_ns: int
-    def __init__(self, names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., target_position: _Optional[_Iterable[float]] = ..., target_quaternion: _Optional[_Iterable[float]] = ..., position_error_mm: _Optional[float] = ..., orientation_error_deg: _Optional[float] = ..., q7: _Optional[float] = ..., manipulability: _Optional[float] = ..., objective: _Optional[float] = ..., branch: _Optional[int] = ..., limit_hits: _Optional[int] = ..., clamped: bool = ..., grid_search: bool = ..., compute_ns: _Optional[int] = ...) -> None: ...
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    acceleration: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., target_position: _Optional[_Iterable[float]] = ..., target_quaternion: _Optional[_Iterable[float]] = ..., position_error_mm: _Optional[float] = ..., orientation_error_deg: _Optional[float] = ..., q7: _Optional[float] = ..., manipulability: _Optional[float] = ..., objective: _Optional[float] = ..., branch: _Optional[int] = ..., limit_hits: _Optional[int] = ..., clamped: bool = ..., grid_search: bool = ..., compute_ns: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class HandRetarget(_message.Message):
     __slots__ = ("side", "names", "position", "raw_position", "hold", "source_log_time_ns", "objective", "evaluations", "fingertip_error_mm", "pinch_error_mm", "projected_pairs", "limit_hits", "compute_ns", "pinch_distance_mm", "pinched")
