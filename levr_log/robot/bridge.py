@@ -36,6 +36,7 @@ class Bridge:
         self._active = False
         self._follower = Follower(limits) if n else None
         self.following = False
+        self.chased = 0  # FOLLOW states reached at rest because the path could not be joined on time
         self._now_s = 0.0  # this bridge's own clock: periods stepped
         self._apply(limits)
 
@@ -64,6 +65,11 @@ class Bridge:
             self._follower.reset()
         if self._follower.push(self._now_s, state, self.q, self.dq, self.ddq):
             self.target, self.stopping, self._active, self.following = None, False, True, True
+        elif not self.following:
+            # The path cannot be joined on time from here (after a dry spell, mid-motion): reach its
+            # positions at rest, as SET_* does, until it pauses and can be joined again.
+            self.chased += 1
+            self.set_target(state.q)
 
     def _end_follow(self) -> None:
         if self.following:

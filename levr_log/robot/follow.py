@@ -18,13 +18,14 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
-from levr_log.embodiment.limits import JointLimits, OutOfLimits, plan_within_limits
+from levr_log.embodiment.limits import JointLimits, OutOfLimits
 
 # How late the stream is played: one tracking interval (~14 ms at 72 Hz) plus room for the network
 # and the sender's jitter. The robot is this much behind the targets, every frame.
 FOLLOW_DELAY_S = 0.03
+MAX_LATE_S = 0.1  # a (re)start later than this waits for the path to rest (Follower.push)
 MAX_QUEUE = 256  # states waiting to be played (seconds of a 72 Hz stream); older ones are dropped
 
 
@@ -50,11 +51,12 @@ def check_state(limits: JointLimits, state: StreamState, clamp: bool) -> tuple[S
     if names:
         moved = q != state.q
         dq, ddq = np.where(moved, 0.0, dq), np.where(moved, 0.0, ddq)
-    for what, x, cap, unit in (("velocity", dq, limits.v_max, "rad/s"), ("acceleration", ddq, limits.a_max, "rad/s²")):
+    # (ASCII only: the reason goes on the wire.)
+    for what, x, cap, unit in (("velocity", dq, limits.v_max, "rad/s"), ("acceleration", ddq, limits.a_max, "rad/s^2")):
         over = np.abs(x) > cap * (1 + 1e-9)
         if over.any():
             i = int(np.flatnonzero(over)[0])
-            raise OutOfLimits(f"out of limits: {limits.names[i]} {what} {x[i]:.4f} beyond ±{cap[i]:.4f} {unit}")
+            raise OutOfLimits(f"out of limits: {limits.names[i]} {what} {x[i]:.4f} is beyond {cap[i]:.4f} {unit}")
     lo, hi = _stop_extent(limits, q, dq, ddq)
     out = (lo < limits.q_min - 1e-9) | (hi > limits.q_max + 1e-9)
     if out.any():
@@ -124,9 +126,12 @@ class Follower:
                 return False
             self._queue.append(state)
             return True
-        # (Re)start: join from the setpoint in at least `delay_s`; the state is due then.
+        # (Re)start: join from the setpoint in at least `delay_s`; the state is due then. A join
+        # that would start the playback more than MAX_LATE_S late is not taken: from a moving setpoint
+        # off the path (a stop after a dry spell) Ruckig's exact join can take seconds, however small
+        # the difference, and the caller chases the positions instead until the path rests.
         seg = self._join(q, dq, ddq, state, self.delay_s)
-        if seg is None:
+        if seg is None or seg.duration - self.delay_s > MAX_LATE_S:
             return False
         self._seg, self._seg_start, self._seg_end_state = seg, now_s, state
         self._offset = now_s + self.delay_s - state.t_s
@@ -170,5 +175,10 @@ class Follower:
             to.q.tolist(), to.dq.tolist(), to.ddq.tolist())
         inp.minimum_duration = duration_s if duration_s > 0 else None
         traj = Trajectory(len(to.q))
-        ok = plan_within_limits(lambda: self._otg.calculate(inp, traj), inp) in (Result.Working, Result.Finished)
+        # No unsynchronised retry (plan_within_limits): joints reaching the state at different times
+        # would drift past it until the segment ends, and the next one would start with a jump.
+        try:
+            ok = self._otg.calculate(inp, traj) in (Result.Working, Result.Finished)
+        except RuckigError:
+            ok = False
         return traj if ok else None

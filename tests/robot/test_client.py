@@ -35,6 +35,9 @@ def test_reference_mode_uses_only_reference_commands(reference):
         # Re-sent at 30 Hz, as teleop does: the stand-in's 0.5 s watchdog holds a silent client.
         assert wait_until(lambda: np.allclose(c.get_state().q, target, atol=1e-4), every_s=1 / 30,
                           each=lambda: c.set_all(target, np.zeros(12)))
+        # FOLLOW is levr's: the reference gets the position (it would answer "Unknown command").
+        assert not c.follows
+        assert c.follow(0.0, target, np.zeros(7), np.zeros(7), np.zeros(12)).clamped == ()
         with pytest.raises(RobotError, match="reference mode"):
             c.set_hand(np.zeros(12))
         np.testing.assert_allclose(c.limits().arm_max, franka.Q_MAX_RAD)

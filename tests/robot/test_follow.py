@@ -17,14 +17,14 @@ LIM = load_embodiment().arm_limits
 DT = 1e-3
 
 
-def limited_stream(seed: int, n: int = 300, round_to: float | None = None) -> list[StreamState]:
+def limited_stream(seed: int, n: int = 300, round_to: float | None = None, every: int = 40) -> list[StreamState]:
     """A retargeting limiter's states at 14/15 ms frames, chasing a wandering target with pauses."""
     rng = np.random.default_rng(seed)
     home = np.asarray(load_embodiment().home_arm, float)
     lim = TrajectoryLimiter(LIM.v_max, LIM.a_max, LIM.j_max)
     t, out, goal = 0.0, [], home.copy()
     for k in range(n):
-        if k % 40 == 0:
+        if k % every == 0:
             goal = np.clip(home + rng.uniform(-0.6, 0.6, home.size), LIM.q_min + 0.3, LIM.q_max - 0.3)
         lim(goal, t)
         p, v, a = lim.state()
@@ -147,3 +147,94 @@ def test_clamping_a_state_also_stops_that_joint():
     v = np.full(7, 0.1)
     out, names = check_state(LIM, StreamState(0.0, q, v, np.zeros(7)), clamp=True)
     assert names == (LIM.names[1],) and out.q[1] == LIM.q_max[1] and out.dq[1] == 0.0 and out.dq[0] == 0.1
+
+
+def test_a_served_robot_follows_a_stream_over_loopback(sim_server):
+    from levr_log.robot import RobotClient
+    from tests.fixtures.wait import wait_until
+
+    q0 = sim_server.loop.latest.sample.q.copy()
+    goal = q0 + np.array([0.4, -0.3, 0.3, 0.3, -0.4, 0.3, 0.5])
+    lim = TrajectoryLimiter(sim_server.loop.arm_limits.v_max, sim_server.loop.arm_limits.a_max,
+                            sim_server.loop.arm_limits.j_max)
+    with RobotClient(port=sim_server.port) as c:
+        assert c.follows
+        seen_following = False
+        for k in range(140):  # 2 s at 70 Hz: the limiter arrives at rest on the goal
+            t = k / 70
+            lim(goal, t)
+            p, v, a = lim.state()
+            assert c.follow(t, p, v, a, np.zeros(12)).line() == "OK"
+            seen_following |= sim_server.loop.arm.following
+            __import__("time").sleep(1 / 70)
+        assert seen_following
+        assert wait_until(lambda: np.abs(sim_server.loop.latest.sample.q - goal).max() < 2e-3)
+        # A state the arm could not stop from in range is refused, and changes nothing.
+        fast = np.zeros(7)
+        fast[0] = 1.5
+        edge = goal.copy()
+        edge[0] = sim_server.loop.arm_limits.q_max[0] - 0.1
+        with pytest.raises(Exception, match="could not stop"):
+            c.follow(3.0, edge, fast, np.zeros(7), np.zeros(12))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_jittered_dropped_and_restarted_streams_stay_within_the_limits(seed):
+    # What a network and a busy sender do to the stream: late and early states, lost ones, a
+    # sender that pauses long enough for the stream to run dry mid-motion, and a limiter reset
+    # (an anchor) that jumps the path. Whatever arrives, the setpoint keeps every limit.
+    rng = np.random.default_rng(100 + seed)
+    stream = limited_stream(seed, n=260)
+    b = Bridge(LIM, DT)
+    b.reset(stream[0].q)
+    arrive = [int(np.ceil(s.t_s / DT)) + 1 + int(rng.integers(0, 25)) for s in stream]
+    gap = int(rng.integers(60, 200))
+    for i in range(gap, min(gap + 20, len(arrive))):
+        arrive[i] += 80  # a stall: the stream runs dry at speed, then resumes
+    jump = int(rng.integers(120, 240))
+    reset = TrajectoryLimiter(LIM.v_max, LIM.a_max, LIM.j_max)
+    reset(stream[jump].q + rng.uniform(-0.2, 0.2, 7), 0.0)
+    stream[jump] = StreamState(stream[jump].t_s, *reset.state())
+    keep = rng.random(len(stream)) > 0.1
+    order = sorted((a, i) for i, a in enumerate(arrive) if keep[i])
+    q, dq, ddq = [], [], []
+    k, j = 0, 0
+    while k < order[-1][0] + 10_000 and (j < len(order) or b.moving):
+        while j < len(order) and order[j][0] <= k:
+            b.follow(stream[order[j][1]])
+            j += 1
+        b.step()
+        q.append(b.q.copy())
+        dq.append(b.dq.copy())
+        ddq.append(b.ddq.copy())
+        k += 1
+    q, dq, ddq = np.array(q), np.array(dq), np.array(ddq)
+    within_limits(dq, ddq)
+    # The setpoint's own derivatives agree with what it reports (no jump hidden between ticks).
+    assert np.abs(np.diff(q, axis=0) - dq[1:] * DT).max() < LIM.v_max.max() * DT * 0.05
+    assert not b.moving  # the stream ended: the arm came to rest
+
+
+def test_after_a_dry_spell_it_chases_the_positions_then_follows_again_at_the_next_pause():
+    stream = limited_stream(3, n=400, every=130)  # moves with pauses between them
+    moving = [i for i, s in enumerate(stream) if np.abs(s.dq).max() > 0.3]
+    stall = moving[len(moving) // 3]
+    arrive = [int(np.ceil(s.t_s / DT)) + 1 + (50 if i >= stall else 0) for i, s in enumerate(stream)]
+    b = Bridge(LIM, DT)
+    b.reset(stream[0].q)
+    modes, dq, ddq = [], [], []
+    i = 0
+    for k in range(arrive[-1] + 3000):
+        while i < len(stream) and arrive[i] <= k:
+            b.follow(stream[i])
+            i += 1
+        b.step()
+        modes.append(b.following)
+        dq.append(b.dq.copy())
+        ddq.append(b.ddq.copy())
+    modes = np.array(modes)
+    assert b.chased > 0  # the stalled path was not joined seconds late ...
+    resumed = np.flatnonzero(~modes[:-1] & modes[1:])
+    assert len(resumed) >= 2  # ... and following started again after the stall
+    assert b._follower.behind_s <= 0.1
+    within_limits(np.array(dq), np.array(ddq))

@@ -72,6 +72,36 @@ def test_the_seeded_demonstration_puts_the_cube_in_the_bin(episode: Path):
                              topics.ROBOT_ARM_STATE, topics.ROBOT_HAND_STATE}
 
 
+def _latest(t: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
+    return q[np.searchsorted(t, at, side="right") - 1]
+
+
+def test_the_robot_is_where_the_action_said_a_frame_later(episode: Path):
+    # The must-show of "the action is what the robot does": the arm targets on a 30 fps grid (as
+    # export samples them) against the measured arm one frame later. Before FOLLOW the robot planned
+    # to rest at every target and trailed by p95 0.48 rad.
+    with LogFile(episode) as lf:
+        ta = np.array([m.log_time_ns for m in lf.messages([topics.RETARGET_ARM])])
+        qa = np.array([list(m.msg.position) for m in lf.messages([topics.RETARGET_ARM])])
+        ts = np.array([m.log_time_ns for m in lf.messages([topics.ROBOT_ARM_STATE])])
+        qs = np.array([list(m.msg.position) for m in lf.messages([topics.ROBOT_ARM_STATE])])
+    frame = round(1e9 / 30)
+    grid = np.arange(ta[0], ta[-1] - frame, frame)
+    err = np.abs(_latest(ta, qa, grid) - _latest(ts, qs, grid + frame)).max(axis=1)
+    assert np.percentile(err, 95) <= 0.05 and err.max() <= 0.15
+
+
+def test_replay_tracks_the_recorded_actions(episode: Path):
+    from levr_log.replay.actions import load_actions
+    from levr_log.replay.mujoco import replay_mujoco
+
+    actions = load_actions(episode)
+    assert actions.dq_arm is not None  # the limited path's velocities came along
+    result = replay_mujoco(actions)
+    rms, _ = result.tracking.group(result.arm_joints)
+    assert rms <= 0.05  # was 0.15-0.16 rad when every action was reached at rest
+
+
 def test_same_seed_same_bytes_even_beside_cpu_hogs(episode: Path, tmp_path: Path):
     # Niced, so they take CPU from the threads' hand-offs without starving the run itself (the episode
     # took 8 s beside them here). They stop after 20 s, so a slow machine's run is loaded where it
