@@ -156,7 +156,9 @@ class Follower:
                 give = min(self.behind_s, interval)
                 self.behind_s -= give
                 interval -= give
-            seg = self._join(prev.q, prev.dq, prev.ddq, nxt, interval)
+            # From where the segment really ended (Ruckig lands within ~1e-9 of its target, and a
+            # 1e-9 rad step at 1 kHz reads as half the jerk limit), to the next state.
+            seg = self._join(*self._seg.at_time(self._seg.duration), nxt, interval)
             if seg is None:
                 self._seg = None
                 return None

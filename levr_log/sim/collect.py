@@ -338,9 +338,11 @@ class WaitingOperator:
 
 
 def _caught_up(teleop: Teleop, loop: ControlLoop) -> bool:
-    """The arm has reached the newest target and rests there, and the hand has stopped moving (not
-    reached its targets: around the cube its fingers stop on it, short of them)."""
-    if teleop.targets is None:
+    """The arm has reached the newest target and rests there — and the target is where the limited
+    path comes to rest, not a point it passes (a robot that follows the path is near each target as
+    it goes) — and the hand has stopped moving (not reached its targets: around the cube its fingers
+    stop on it, short of them)."""
+    if teleop.targets is None or not teleop.target_at_rest:
         return False
     s = loop.latest.sample
     hand_still = s.hand_dq is None or not len(s.hand_dq) or np.abs(s.hand_dq).max() < SETTLED_RAD_S

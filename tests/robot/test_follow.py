@@ -73,6 +73,9 @@ def test_the_setpoint_is_the_stream_delayed(seed):
         assert np.abs(q[k] - s.q).max() < np.abs(s.dq).max() * 1.5 * DT + 1e-9
     assert b._follower.stretched == 0 and b._follower.behind_s == 0.0
     within_limits(dq, ddq)
+    # The positions alone say the same (a server log holds only them): no step between segments.
+    jerk = np.abs(np.diff(q, 3, axis=0)) / DT**3
+    assert (jerk <= LIM.j_max * (1 + 1e-4)).all(), f"{(jerk / LIM.j_max).max():.3f} of the jerk limit"
 
 
 def test_rounded_states_cannot_be_joined_in_time():
