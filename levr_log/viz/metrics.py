@@ -25,6 +25,11 @@ TRACKING_LOST_FRAC = (0.02, 0.10)
 CAMERA_DROP_FRAC = (0.01, 0.05)
 HOLD_FRAC = (0.02, 0.10)
 STATE_MISSING_FRAC = (0.001, 0.01)
+# The arm's measured state one 30 fps frame after each command, against it (p95, rad): a dataset's
+# `action` is then what the robot did (docs/export.md). A server that reaches every target at rest
+# trails a stream by the braking distance, p95 ~0.5 rad.
+FOLLOW_P95_RAD = 0.05
+FOLLOW_FPS = 30
 
 
 @dataclass
@@ -109,6 +114,7 @@ class SessionMetrics:
     events: dict[str, int] = field(default_factory=dict)
     outcome: tuple[str, str, str] | None = None  # (SUCCESS | FAILURE, why, who said so) of the last verdict
     checks: list[Check] = field(default_factory=list)
+    following: dict[str, tuple[float, float]] = field(default_factory=dict)  # group → (p95, max) rad
 
     @property
     def verdict(self) -> str:
@@ -187,6 +193,23 @@ def missed_ticks(ticks: np.ndarray) -> int:
     return missing_frames(ticks, max(int(nominal_period_ns(ticks)), 1))
 
 
+def command_vs_state(t_cmd: np.ndarray, q_cmd: np.ndarray, t_state: np.ndarray, q_state: np.ndarray,
+                     fps: int = FOLLOW_FPS) -> tuple[float, float] | None:
+    """(p95, max) over a `fps` grid of |latest command − measured state one frame later| (rad,
+    worst joint); the same joints in the same order. None when they do not overlap."""
+    frame = round(1e9 / fps)
+    if not len(t_cmd) or not len(t_state):
+        return None
+    lo, hi = max(t_cmd[0], t_state[0]), min(t_cmd[-1], t_state[-1]) - frame
+    if hi <= lo:
+        return None
+    grid = np.arange(lo, hi, frame)
+    cmd = q_cmd[np.searchsorted(t_cmd, grid, side="right") - 1]
+    state = q_state[np.searchsorted(t_state, grid + frame, side="right") - 1]
+    err = np.abs(cmd - state).max(axis=1)
+    return float(np.percentile(err, 95)), float(err.max())
+
+
 def session_metrics(d: SessionData) -> SessionMetrics:
     m = SessionMetrics(duration_s=d.duration_s)
     a, b = teleoperated_window(d)
@@ -208,6 +231,12 @@ def session_metrics(d: SessionData) -> SessionMetrics:
         m.state_missing[group] = missed_ticks(js.tick[js.tick > 0])
         m.limits[group] = limit_proximity(js.names, js.position, d.robot)
     for group, c in sorted(d.commands.items()):
+        js = d.joints.get(group)
+        if group == "arm" and js is not None and len(c.t_ns) and set(c.names) <= set(js.names):
+            idx = [js.names.index(n) for n in c.names]
+            f = command_vs_state(c.t_ns, c.position, js.t_ns, js.position[:, idx])
+            if f is not None:
+                m.following[group] = f
         for lat in latencies(c.stage_mono_ns):
             lat.stage = f"{group} {lat.stage}"
             m.latency.append(lat)
@@ -277,6 +306,11 @@ def _checks(m: SessionMetrics) -> list[Check]:
         out.append(Check(f"retarget {r.label} holds", f"{sum(r.holds.values())} of {r.frames} ({100 * r.hold_frac:.1f} %)",
                          _grade(r.hold_frac, *HOLD_FRAC, higher_is_better=False),
                          f"≤ {100 * HOLD_FRAC[0]:g} % ok, ≤ {100 * HOLD_FRAC[1]:g} % check"))
+    for group, (p95, worst) in m.following.items():
+        out.append(Check(f"robot {group} follows its commands", f"p95 {p95:.3f} rad, max {worst:.3f} rad a frame later",
+                         "ok" if p95 <= FOLLOW_P95_RAD else "warn",
+                         f"the measured {group} one 1/{FOLLOW_FPS} s frame after each command: p95 ≤ {FOLLOW_P95_RAD:g} rad "
+                         "ok (the dataset's action is then what the robot did)"))
     queue = m.counters.get("recorder/queue_dropped", 0)
     if queue:
         out.append(Check("recorder queue drops", str(queue), "bad", "any message the recorder dropped is lost data"))

@@ -100,3 +100,18 @@ def test_silence_before_the_first_and_after_the_last_frame_is_not_a_dropout(tmp_
         (gap,) = m.hands["right"].dropouts
         assert (gap[1] - gap[0]) / 1e9 == pytest.approx(1.0, abs=0.03)
         assert m.tracked_s == pytest.approx(3.0, abs=0.03)
+
+
+def test_command_vs_state_is_small_when_the_robot_is_where_the_command_said_a_frame_later() -> None:
+    from levr_log.viz.metrics import command_vs_state
+
+    t = np.arange(0, 5_000_000_000, 14_000_000)  # 70 Hz commands for 5 s
+    q = np.stack([np.sin(t / 1e9), np.cos(t / 1e9)], axis=1)  # 1 rad/s at most
+    ts = np.arange(0, 5_000_000_000, 1_000_000)  # 1 kHz state
+    on_time = np.stack([np.sin((ts - 30_000_000) / 1e9), np.cos((ts - 30_000_000) / 1e9)], axis=1)
+    p95, worst = command_vs_state(t, q, ts, on_time)  # 30 ms behind the path: within a frame
+    assert p95 < 0.02 and worst < 0.03
+    late = np.stack([np.sin((ts - 500_000_000) / 1e9), np.cos((ts - 500_000_000) / 1e9)], axis=1)
+    p95, _ = command_vs_state(t, q, ts, late)  # half a second behind: what a stop at every target did
+    assert p95 > 0.3
+    assert command_vs_state(t, q, ts + 10_000_000_000, on_time) is None  # no overlap
