@@ -73,7 +73,6 @@ class Teleop:
         self.counters: Counter[str] = Counter()
         self.latency = Latency()
         self.targets: tuple[np.ndarray, np.ndarray | None] | None = None  # the latest (arm, hand), sent or not
-        self.target_at_rest = True
         self._lock = threading.Lock()  # the tap may be called from several capture threads
         self._started = False
         self.last_frame_mono_ns = 0  # the last tracking frame's receive time
@@ -227,8 +226,6 @@ class Teleop:
         q_arm = _by_name(arm.names, arm.position, robot.arm_joints)
         q_hand = _by_name(hand.names, hand.position, robot.ee_joints) if hand is not None else None
         self.targets = (q_arm, q_hand)
-        # Whether the limited path rests at the arm target (no path: a target is always reached at rest).
-        self.target_at_rest = not (any(arm.velocity) or any(arm.acceleration))
         if not self.send:
             self.counters["offered"] += 1
             self.counters["not_sent/closing"] += 1

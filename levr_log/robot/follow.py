@@ -96,7 +96,7 @@ class Follower:
     def __init__(self, limits: JointLimits, delay_s: float = FOLLOW_DELAY_S) -> None:
         n = limits.dof
         self.delay_s = delay_s
-        self._otg, self._inp, self._traj = Ruckig(n), InputParameter(n), Trajectory(n)
+        self._otg, self._inp = Ruckig(n), InputParameter(n)
         self._inp.max_velocity = limits.v_max.tolist()
         self._inp.max_acceleration = limits.a_max.tolist()
         self._inp.max_jerk = limits.j_max.tolist()
@@ -104,13 +104,8 @@ class Follower:
         self._seg: Trajectory | None = None
         self._seg_start = 0.0  # caller time the current segment began
         self._seg_end_state: StreamState | None = None
-        self._offset = 0.0  # caller time at which stream time t is due: t + offset
         self.behind_s = 0.0  # how much later than `delay_s` the playback runs now
         self.stretched = 0  # segments that took longer than their interval
-
-    @property
-    def active(self) -> bool:
-        return self._seg is not None
 
     def reset(self) -> None:
         self._queue.clear()
@@ -119,7 +114,8 @@ class Follower:
 
     def push(self, now_s: float, state: StreamState, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> bool:
         """A new state, received at `now_s`; `q, dq, ddq` are the joints' setpoint now (where a
-        playback that is not running starts from). False: not after the last state (dropped)."""
+        playback that is not running starts from). False: dropped — not after the last state, or a
+        playback that would start more than MAX_LATE_S late."""
         last = self._queue[-1] if self._queue else self._seg_end_state
         if self._seg is not None and last is not None:
             if state.t_s <= last.t_s:
@@ -134,7 +130,6 @@ class Follower:
         if seg is None or seg.duration - self.delay_s > MAX_LATE_S:
             return False
         self._seg, self._seg_start, self._seg_end_state = seg, now_s, state
-        self._offset = now_s + self.delay_s - state.t_s
         self.behind_s = seg.duration - self.delay_s
         self._queue.clear()
         return True

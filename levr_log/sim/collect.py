@@ -61,6 +61,10 @@ EXTRA_TIME_S = 3.0  # default time limit: the motion's length, its waits and thi
 MAX_WAIT_S = 2.0  # the longest the operator waits for the robot at one of the motion's waits
 CAUGHT_UP_RAD = 0.01  # the arm is there: every joint within this of its target ...
 SETTLED_RAD_S = 0.05  # ... and slower than this, as is every hand joint
+# ... for this long before the operator goes on, as someone watching the robot reacts. A robot that
+# follows the path arrives without the braking lag, and closing the grasp the instant it arrived
+# pushed the cube aside on seeds 8 and 11; 0.3 s after it, they lift it.
+SETTLE_S = 0.3
 HAND_STATE_HZ = 100.0  # as a robot-state stream records the hand (the XHand's own rate)
 _EV = pb.SessionEvent
 _PEER = ("127.0.0.1", 47000)  # the stand-in's address in the raw lines
@@ -247,7 +251,7 @@ def collect_episode(cfg: CollectConfig, seed: int, out: Path) -> EpisodeResult:
         wire = SimQuestConfig(transport="udp", rate_hz=cfg.rate_hz)
         with_hand = robot.ee_dof > 0
         hand_every = max(1, round(backend.rate_hz / HAND_STATE_HZ))
-        operator = WaitingOperator(motion.waits_s, motion.duration_s, cfg.rate_hz, MAX_WAIT_S)
+        operator = WaitingOperator(motion.waits_s, motion.duration_s, cfg.rate_hz, MAX_WAIT_S, SETTLE_S)
         t0_ns = round(LEAD_IN_S * 1e9)
         frame_ns = lambda k: t0_ns + round(k * 1e9 / cfg.rate_hz)  # noqa: E731 — frame k's sim time
         end_ns: int | None = None
@@ -308,8 +312,11 @@ class WaitingOperator:
     script at k / rate, as the free-running stand-in streams it.
     """
 
-    def __init__(self, waits_s: tuple[float, ...], duration_s: float, rate_hz: float, max_wait_s: float) -> None:
+    def __init__(self, waits_s: tuple[float, ...], duration_s: float, rate_hz: float, max_wait_s: float,
+                 settle_s: float = 0.0) -> None:
         self.rate_hz = rate_hz
+        self._settle = int(round(settle_s * rate_hz))  # frames the robot must have been there
+        self._there = 0
         self.frames = int(round(duration_s * rate_hz))  # the script's frames, waits aside
         self._gates = [math.ceil(w * rate_hz - 1e-9) for w in sorted(waits_s)]  # first frame at or past each
         self._max_held = int(round(max_wait_s * rate_hz))
@@ -328,21 +335,20 @@ class WaitingOperator:
     def advance(self, caught_up: bool) -> None:
         """After a frame was shown: the next one goes on with the script, or holds at a wait."""
         if self._gates and self.j >= self._gates[0]:
-            if not caught_up and self._held < self._max_held:
+            self._there = self._there + 1 if caught_up else 0
+            if self._there <= self._settle and self._held < self._max_held:
                 self._held += 1
                 return
             self.waited_s.append(self._held / self.rate_hz)
-            self._held = 0
+            self._held = self._there = 0
             self._gates.pop(0)
         self.j += 1
 
 
 def _caught_up(teleop: Teleop, loop: ControlLoop) -> bool:
-    """The arm has reached the newest target and rests there — and the target is where the limited
-    path comes to rest, not a point it passes (a robot that follows the path is near each target as
-    it goes) — and the hand has stopped moving (not reached its targets: around the cube its fingers
-    stop on it, short of them)."""
-    if teleop.targets is None or not teleop.target_at_rest:
+    """The arm has reached the newest target and rests there, and the hand has stopped moving (not
+    reached its targets: around the cube its fingers stop on it, short of them)."""
+    if teleop.targets is None:
         return False
     s = loop.latest.sample
     hand_still = s.hand_dq is None or not len(s.hand_dq) or np.abs(s.hand_dq).max() < SETTLED_RAD_S
