@@ -23,8 +23,12 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 from levr_log.embodiment.limits import JointLimits, OutOfLimits
 
 # How late the stream is played: one tracking interval (~14 ms at 72 Hz) plus room for the network
-# and the sender's jitter. The robot is this much behind the targets, every frame.
+# and the sender's jitter. The robot is this much behind the targets, every frame. Each time the
+# stream runs dry anyway (a sender on a busy host stalls for tens of ms) the delay doubles, up to
+# MAX_DELAY_S, so it comes to cover the stalls that host has; lockstep collection is never dry and
+# stays at 30 ms.
 FOLLOW_DELAY_S = 0.03
+MAX_DELAY_S = 0.12
 MAX_LATE_S = 0.1  # a (re)start later than this waits for the path to rest (Follower.push)
 MAX_QUEUE = 256  # states waiting to be played (seconds of a 72 Hz stream); older ones are dropped
 
@@ -106,6 +110,7 @@ class Follower:
         self._seg_end_state: StreamState | None = None
         self.behind_s = 0.0  # how much later than `delay_s` the playback runs now
         self.stretched = 0  # segments that took longer than their interval
+        self.dry = 0  # times the stream ran dry mid-playback
 
     def reset(self) -> None:
         self._queue.clear()
@@ -142,6 +147,8 @@ class Follower:
             nxt = self._queue.popleft() if self._queue else None
             if nxt is None:
                 self._seg = None  # nothing more to play: the caller stops the joints
+                self.dry += 1
+                self.delay_s = min(2 * self.delay_s, MAX_DELAY_S)
                 return None
             prev = self._seg_end_state
             start = self._seg_start + self._seg.duration

@@ -91,6 +91,7 @@ def test_a_dry_stream_ends_in_a_controlled_stop():
     b, q, dq, ddq, following = play(cut, extra_s=2.0)
     assert following.any() and not following[-1]
     assert not b.moving and np.abs(b.dq).max() == 0.0  # at rest, holding
+    assert b._follower.dry == 1 and b._follower.delay_s == 2 * FOLLOW_DELAY_S  # more room next time
     within_limits(dq, ddq)  # no jump into the stop: velocity and acceleration continuous
     assert (q >= LIM.q_min).all() and (q <= LIM.q_max).all()
 
