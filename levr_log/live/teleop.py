@@ -233,9 +233,9 @@ class Teleop:
         # A limited path says how it moves through each target: the robot follows it (FOLLOW) instead
         # of stopping at every target and trailing by the braking distance.
         path = None
-        if len(arm.velocity) == len(arm.names) and getattr(self.client, "follows", False):
+        if len(arm.velocity) == len(arm.goal) == len(arm.names) and getattr(self.client, "follows", False):
             path = (arm.source_log_time_ns, _by_name(arm.names, arm.velocity, robot.arm_joints),
-                    _by_name(arm.names, arm.acceleration, robot.arm_joints))
+                    _by_name(arm.names, arm.acceleration, robot.arm_joints), _by_name(arm.names, arm.goal, robot.arm_joints))
         self._send(msg, mono_ns, retargeted, q_arm, q_hand if self._with_hand else None, path)
 
     def _send(self, msg: pb.HandTracking, mono_ns: int, retargeted: int, q_arm, q_hand, path=None) -> None:
@@ -282,7 +282,7 @@ class Teleop:
             else:
                 if self._stream_t0_ns is None:
                     self._stream_t0_ns = path[0]  # the stream's clock starts here: exact intervals
-                reply = self.client.follow((path[0] - self._stream_t0_ns) / 1e9, q_arm, path[1], path[2],
+                reply = self.client.follow((path[0] - self._stream_t0_ns) / 1e9, q_arm, path[1], path[2], path[3],
                                            q_hand).line()
         except RobotRefused as e:
             reply = f"ERROR {e}"
@@ -310,6 +310,7 @@ class Teleop:
             if group == "arm" and path is not None:
                 cmd.velocity.extend(path[1].tolist())
                 cmd.acceleration.extend(path[2].tolist())
+                cmd.goal.extend(path[3].tolist())
                 cmd.stream_time_ns = path[0]
             self.recorder.put(topic, cmd, sent)
         self.counters["sent"] += 1

@@ -31,6 +31,7 @@ class Actions:
     # stopping at each action.
     dq_arm: np.ndarray | None = None
     ddq_arm: np.ndarray | None = None
+    goal_arm: np.ndarray | None = None  # where the path comes to rest (the IK solution), rad
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -66,16 +67,17 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
     with SessionReader([session]) as r:
         task = next((m.msg.text for m in r.messages([topics.SESSION_EVENTS]) if m.msg.kind == m.msg.TASK), "")
     with SessionReader([source]) as r:
-        arm_t, arm_q, hand_t, hand_q, arm_dq, arm_ddq = [], [], [], [], [], []
+        arm_t, arm_q, hand_t, hand_q, arm_dq, arm_ddq, arm_goal = [], [], [], [], [], [], []
         for m in r.messages([topics.RETARGET_ARM, topics.RETARGET_HAND]):
             msg = m.msg
             if m.topic == topics.RETARGET_ARM:
                 arm_t.append(m.log_time_ns)
                 where = f"{source}: /retarget/arm"
                 arm_q.append(_by_name(msg.names, msg.position, robot.arm_joints, where))
-                if len(msg.velocity) == len(msg.names) == len(msg.acceleration):
+                if len(msg.velocity) == len(msg.names) == len(msg.acceleration) == len(msg.goal):
                     arm_dq.append(_by_name(msg.names, msg.velocity, robot.arm_joints, where))
                     arm_ddq.append(_by_name(msg.names, msg.acceleration, robot.arm_joints, where))
+                    arm_goal.append(_by_name(msg.names, msg.goal, robot.arm_joints, where))
             elif msg.side in (0, 2):  # the robot's hand is a right hand
                 hand_t.append(m.log_time_ns)
                 hand_q.append(_by_name(msg.names, msg.position, robot.ee_joints, f"{source}: /retarget/hand"))
@@ -92,4 +94,4 @@ def load_actions(session: str | os.PathLike[str], retargeted: str | os.PathLike[
         hand = np.tile(np.asarray(robot.home_ee), (len(t), 1))
     path = len(arm_dq) == len(arm_t)
     return Actions(t, np.array(arm_q), hand, bool(hand_t), source, robot, task,
-                   np.array(arm_dq) if path else None, np.array(arm_ddq) if path else None)
+                   *((np.array(arm_dq), np.array(arm_ddq), np.array(arm_goal)) if path else (None, None, None)))

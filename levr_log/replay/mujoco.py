@@ -26,6 +26,9 @@ FPS = 30
 SETTLE_S = 0.5  # played after the last action so the arm can arrive
 HAND_STATE_EVERY = 10  # ticks: the hand state is logged at 100 Hz like a capture's
 MAX_MOVE_S = 120.0
+LEAD_TICKS = 500  # a followed path's states reach the loop this many ticks before they are due
+
+
 def action_ticks(actions: Actions, speed: float, period_s: float) -> np.ndarray:
     """Control tick at which each action is applied (original timing divided by `speed`)."""
     return np.round((actions.t_ns - actions.t_ns[0]) / 1e9 / speed / period_s).astype(np.int64)
@@ -100,7 +103,7 @@ def replay_mujoco(
     measured, setpoint = np.empty(len(joints)), np.empty(len(joints))
     na = robot.arm_dof
     cmd = np.concatenate([actions.q_arm[0], actions.q_hand[0]])
-    i, f = 0, 0
+    i, f, ahead = 0, 0, 0
     n = len(actions)
     complete = False
     try:
@@ -127,10 +130,15 @@ def replay_mujoco(
                 setpoint[:na], setpoint[na:] = tick.q_sp, tick.hand_q_sp
                 track.add(cmd, measured)
                 servo.add(setpoint, measured)
+            # The path is known in advance: its states go to the loop ahead of their time (they are
+            # played on their own clock), so a gap in the recording is not a dry spell here.
+            while follow and ahead < n and due[ahead] <= k + LEAD_TICKS:
+                loop.follow(0, StreamState(float(actions.t_ns[ahead] - actions.t_ns[0]) / 1e9, actions.q_arm[ahead],
+                                           actions.dq_arm[ahead], actions.ddq_arm[ahead], actions.goal_arm[ahead]))
+                ahead += 1
             while i < n and due[i] <= k:
                 if follow:
-                    loop.follow(0, StreamState(float(actions.t_ns[i] - actions.t_ns[0]) / 1e9, actions.q_arm[i],
-                                               actions.dq_arm[i], actions.ddq_arm[i]), actions.q_hand[i])
+                    loop.submit(0, hand=actions.q_hand[i])
                 else:
                     loop.submit(0, actions.q_arm[i], actions.q_hand[i])
                 cmd = np.concatenate([actions.q_arm[i], actions.q_hand[i]])

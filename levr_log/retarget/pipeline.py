@@ -179,6 +179,7 @@ class RetargetPipeline:
             _, v, a = self._limiter.state()
             m.velocity.extend(v.tolist())
             m.acceleration.extend(a.tolist())
+            m.goal.extend(self._q_ik.tolist())
         if target is not None:
             m.target_position.extend(target.p_tool_base.tolist())
             m.target_quaternion.extend(target.q_tool_base.tolist())

@@ -66,10 +66,11 @@ class Bridge:
         if self._follower.push(self._now_s, state, self.q, self.dq, self.ddq):
             self.target, self.stopping, self._active, self.following = None, False, True, True
         elif not self.following:
-            # The path cannot be joined on time from here (after a dry spell, mid-motion): reach its
-            # positions at rest, as SET_* does, until it pauses and can be joined again.
+            # The path cannot be joined on time from here (after a dry spell, mid-motion): head for
+            # where it is going at rest — its goal, so this bridge limits as the sender's limiter does
+            # (else the state's position, as SET_* does) — until it pauses and can be joined again.
             self.chased += 1
-            self.set_target(state.q)
+            self.set_target(state.q if state.goal is None else state.goal)
 
     def _end_follow(self) -> None:
         if self.following:

@@ -293,15 +293,17 @@ class RobotClient:
         """Whether the server takes FOLLOW (else `follow` sends positions)."""
         return "follow" in self.info.caps
 
-    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object,
+    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object, goal_arm: object,
                q_hand: object | None = None) -> P.Ok:
         """Pass the arm through position `q_arm` with velocity `dq_arm` and acceleration `ddq_arm`,
-        stamped `t_s` on this sender's clock (only intervals matter), and the hand to `q_hand`; a
-        server that cannot follow (no `follow` cap: the reference) gets the positions (`set_all`)."""
+        stamped `t_s` on this sender's clock (only intervals matter), on a path that comes to rest
+        at `goal_arm`, and the hand to `q_hand`; a server that cannot follow (no `follow` cap: the
+        reference) gets the positions (`set_all`)."""
         if not self.follows:
             return self.set_all(q_arm, q_hand)
         parts = [np.array([t_s], dtype=float), checked(q_arm, self.arm_dof, "arm"),
-                 checked(dq_arm, self.arm_dof, "arm velocity"), checked(ddq_arm, self.arm_dof, "arm acceleration")]
+                 checked(dq_arm, self.arm_dof, "arm velocity"), checked(ddq_arm, self.arm_dof, "arm acceleration"),
+                 checked(goal_arm, self.arm_dof, "arm goal")]
         if self.hand_dof:
             parts.append(checked(q_hand, self.hand_dof, "hand"))
         return self._ok(P.request_line("FOLLOW", np.concatenate(parts)))

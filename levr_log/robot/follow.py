@@ -39,6 +39,7 @@ class StreamState:
     q: np.ndarray  # rad
     dq: np.ndarray  # rad/s
     ddq: np.ndarray  # rad/s²
+    goal: np.ndarray | None = None  # rad: where the path comes to rest (the limiter's input)
 
     @property
     def at_rest(self) -> bool:
@@ -51,6 +52,7 @@ def check_state(limits: JointLimits, state: StreamState, clamp: bool) -> tuple[S
     acceleration within the limits, and a stop from it — what a dry stream ends in — inside the
     position range."""
     q, names = limits.check(state.q, clamp)
+    goal = None if state.goal is None else limits.check(state.goal, clamp)[0]
     dq, ddq = state.dq, state.ddq
     if names:
         moved = q != state.q
@@ -68,7 +70,7 @@ def check_state(limits: JointLimits, state: StreamState, clamp: bool) -> tuple[S
         reach, bound = (lo[i], limits.q_min[i]) if lo[i] < limits.q_min[i] else (hi[i], limits.q_max[i])
         raise OutOfLimits(f"out of limits: {limits.names[i]} could not stop before {bound:.4f} "
                           f"(it would reach {reach:.4f})")
-    return StreamState(state.t_s, q, dq, ddq), names
+    return StreamState(state.t_s, q, dq, ddq, goal), names
 
 
 def _stop_extent(limits: JointLimits, q, dq, ddq) -> tuple[np.ndarray, np.ndarray]:

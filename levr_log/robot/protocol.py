@@ -46,13 +46,13 @@ class Request:
 
     def hand(self) -> np.ndarray:
         if self.command == "FOLLOW":
-            return self.values[1 + 3 * self.arm_dof:]
+            return self.values[1 + 4 * self.arm_dof:]
         return self.values[self.arm_dof:] if self.command == "SET_ALL" else self.values
 
-    def arm_state(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-        """FOLLOW's (time s, position rad, velocity rad/s, acceleration rad/s²) of the arm."""
+    def arm_state(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """FOLLOW's (time s, position rad, velocity rad/s, acceleration rad/s², goal rad) of the arm."""
         v, a = self.values, self.arm_dof
-        return float(v[0]), v[1:1 + a], v[1 + a:1 + 2 * a], v[1 + 2 * a:1 + 3 * a]
+        return float(v[0]), v[1:1 + a], v[1 + a:1 + 2 * a], v[1 + 2 * a:1 + 3 * a], v[1 + 3 * a:1 + 4 * a]
 
 
 @dataclass(frozen=True)
@@ -265,7 +265,7 @@ def value_count(command: str, hand_dof: int, arm_dof: int = ARM_DOF) -> int | No
     """How many numbers a request carries (None: it carries a word, not numbers)."""
     return {
         "SET_POSITION": arm_dof, "MOVE_TO_START": arm_dof, "SET_HAND": hand_dof,
-        "SET_ALL": arm_dof + hand_dof, "SUBSCRIBE": 1, "FOLLOW": 1 + 3 * arm_dof + hand_dof,
+        "SET_ALL": arm_dof + hand_dof, "SUBSCRIBE": 1, "FOLLOW": 1 + 4 * arm_dof + hand_dof,
     }.get(command, 0 if command in REFERENCE_COMMANDS + EXTENSION_COMMANDS else None)
 
 

@@ -257,10 +257,10 @@ class _Connection:
     do_set_position = do_set_hand = do_set_all = _set
 
     def do_follow(self, req: P.Request, recv_ns: int) -> str:
-        t_s, q, dq, ddq = req.arm_state()
+        t_s, q, dq, ddq, goal = req.arm_state()
         clamp = self.server.config.clamp
         try:
-            state, names = check_state(self.loop.arm_limits, StreamState(t_s, q, dq, ddq), clamp)
+            state, names = check_state(self.loop.arm_limits, StreamState(t_s, q, dq, ddq, goal), clamp)
             hand, n2 = self.loop.hand_limits.check(req.hand(), clamp) if self.loop.hand_limits.dof else (None, ())
         except OutOfLimits as e:
             self._log_follow(req, q, None, P.error_line(str(e)), recv_ns)

@@ -146,16 +146,16 @@ class _LoopClient:
 
     follows = True
 
-    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object,
+    def follow(self, t_s: float, q_arm: object, dq_arm: object, ddq_arm: object, goal_arm: object,
                q_hand: object | None = None) -> P.Ok:
         values = [np.array([t_s]), checked(q_arm, self.arm_dof, "arm"), checked(dq_arm, self.arm_dof, "arm velocity"),
-                  checked(ddq_arm, self.arm_dof, "arm acceleration")]
+                  checked(ddq_arm, self.arm_dof, "arm acceleration"), checked(goal_arm, self.arm_dof, "arm goal")]
         if self.hand_dof:
             values.append(checked(q_hand, self.hand_dof, "hand"))
         req = P.parse_request(P.request_line("FOLLOW", np.concatenate(values)), self.hand_dof, self.arm_dof)
-        t, q, dq, ddq = req.arm_state()
+        t, q, dq, ddq, goal = req.arm_state()
         try:
-            state, _ = check_state(self.loop.arm_limits, StreamState(t, q, dq, ddq), False)
+            state, _ = check_state(self.loop.arm_limits, StreamState(t, q, dq, ddq, goal), False)
             hand = self.loop.hand_limits.check(req.hand(), False)[0] if self.hand_dof else None
         except OutOfLimits as e:
             raise RobotRefused(str(e)) from None

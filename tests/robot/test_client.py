@@ -37,7 +37,7 @@ def test_reference_mode_uses_only_reference_commands(reference):
                           each=lambda: c.set_all(target, np.zeros(12)))
         # FOLLOW is levr's: the reference gets the position (it would answer "Unknown command").
         assert not c.follows
-        assert c.follow(0.0, target, np.zeros(7), np.zeros(7), np.zeros(12)).clamped == ()
+        assert c.follow(0.0, target, np.zeros(7), np.zeros(7), target, np.zeros(12)).clamped == ()
         with pytest.raises(RobotError, match="reference mode"):
             c.set_hand(np.zeros(12))
         np.testing.assert_allclose(c.limits().arm_max, franka.Q_MAX_RAD)

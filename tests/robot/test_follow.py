@@ -30,7 +30,7 @@ def limited_stream(seed: int, n: int = 300, round_to: float | None = None, every
         p, v, a = lim.state()
         if round_to is not None:  # what a `%.6f` wire would make of it
             p, v, a = (np.round(x / round_to) * round_to for x in (p, v, a))
-        out.append(StreamState(t, p, v, a))
+        out.append(StreamState(t, p, v, a, goal.copy()))
         t += (14 if rng.random() < 0.5 else 15) * 1e-3
     return out
 
@@ -168,7 +168,7 @@ def test_a_served_robot_follows_a_stream_over_loopback(sim_server):
             t = k / 70
             lim(goal, t)
             p, v, a = lim.state()
-            assert c.follow(t, p, v, a, np.zeros(12)).line() == "OK"
+            assert c.follow(t, p, v, a, goal, np.zeros(12)).line() == "OK"
             seen_following |= sim_server.loop.arm.following
             __import__("time").sleep(1 / 70)
         assert seen_following
@@ -179,7 +179,7 @@ def test_a_served_robot_follows_a_stream_over_loopback(sim_server):
         edge = goal.copy()
         edge[0] = sim_server.loop.arm_limits.q_max[0] - 0.1
         with pytest.raises(Exception, match="could not stop"):
-            c.follow(3.0, edge, fast, np.zeros(7), np.zeros(12))
+            c.follow(3.0, edge, fast, np.zeros(7), edge, np.zeros(12))
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -227,7 +227,7 @@ def test_after_a_dry_spell_it_chases_the_positions_then_follows_again_at_the_nex
     b = Bridge(LIM, DT)
     b.reset(stream[0].q)
     modes, dq, ddq = [], [], []
-    i = 0
+    i, chased_to = 0, None
     for k in range(arrive[-1] + 3000):
         while i < len(stream) and arrive[i] <= k:
             b.follow(stream[i])
@@ -236,8 +236,12 @@ def test_after_a_dry_spell_it_chases_the_positions_then_follows_again_at_the_nex
         modes.append(b.following)
         dq.append(b.dq.copy())
         ddq.append(b.ddq.copy())
+        if not b.following and b.target is not None and i:
+            chased_to = b.target
     modes = np.array(modes)
     assert b.chased > 0  # the stalled path was not joined seconds late ...
+    # ... meanwhile the bridge headed where the path was going, as the sender's limiter does
+    assert any(np.array_equal(chased_to, s.goal) for s in stream)
     resumed = np.flatnonzero(~modes[:-1] & modes[1:])
     assert len(resumed) >= 2  # ... and following started again after the stall
     assert b._follower.behind_s <= 0.1

@@ -44,10 +44,13 @@ def still(server, seconds: float = 0.15) -> bool:
     ("SET_HAND " + " ".join(["0.1"] * 11 + ["3"]), "ERROR out of limits: right_hand_pinky_joint2 = 3.0000 > 1.9200"),
     ("SET_ALL " + " ".join(["0"] * 19), "ERROR out of limits: fer_joint4 = 0.0000 > -0.0698"),
     ("MOVE_TO_START 9 -0.785 0 -2.356 0 1.571 -0.9", "ERROR out of limits: fer_joint1 = 9.0000 > 2.8973"),
-    ("FOLLOW 0 " + " ".join(["0"] * 21), "ERROR wrong count: FOLLOW takes 34 numbers, got 22"),
-    ("FOLLOW 0 " + q_line(HOME) + " 5 0 0 0 0 0 0 " + q_line(np.zeros(7 + 12)),
+    ("FOLLOW 0 " + " ".join(["0"] * 21), "ERROR wrong count: FOLLOW takes 41 numbers, got 22"),
+    ("FOLLOW 0 " + q_line(HOME) + " 5 0 0 0 0 0 0 " + q_line(np.zeros(7)) + " " + q_line(HOME) + " " + q_line(np.zeros(12)),
      "ERROR out of limits: fer_joint1 velocity 5.0000 is beyond 1.5000 rad/s"),
-    ("FOLLOW 0 2.8 -0.785 0 -2.356 0 1.571 -0.9 1.5 0 0 0 0 0 0 " + q_line(np.zeros(7 + 12)),
+    ("FOLLOW 0 " + q_line(HOME) + " " + q_line(np.zeros(14)) + " 0 -0.785 0 0.1 0 1.571 -0.9 " + q_line(np.zeros(12)),
+     "ERROR out of limits: fer_joint4 = 0.1000 > -0.0698"),
+    ("FOLLOW 0 2.8 -0.785 0 -2.356 0 1.571 -0.9 1.5 0 0 0 0 0 0 " + q_line(np.zeros(7)) + " " + q_line(HOME) + " "
+     + q_line(np.zeros(12)),
      # 1.5 rad/s braked at 8 rad/s³ (peak 3.46 rad/s² < 4): 2·sqrt(1.5/8) s at 1.5/2 rad/s on average.
      "ERROR out of limits: fer_joint1 could not stop before 2.8973 (it would reach 3.4495)"),
     ("FOO 1 2", "ERROR Unknown command"),

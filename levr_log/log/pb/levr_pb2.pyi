@@ -179,7 +179,7 @@ class JointState(_message.Message):
     def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., effort_unit: _Optional[str] = ..., ee_pose: _Optional[_Iterable[float]] = ..., device_time_ns: _Optional[int] = ..., tick: _Optional[int] = ...) -> None: ...
 
 class JointCommand(_message.Message):
-    __slots__ = ("group", "names", "position", "source", "recv_mono_ns", "parsed_mono_ns", "retargeted_mono_ns", "sent_mono_ns", "reply", "sequence", "velocity", "acceleration", "stream_time_ns")
+    __slots__ = ("group", "names", "position", "source", "recv_mono_ns", "parsed_mono_ns", "retargeted_mono_ns", "sent_mono_ns", "reply", "sequence", "velocity", "acceleration", "stream_time_ns", "goal")
     GROUP_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -193,6 +193,7 @@ class JointCommand(_message.Message):
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
     ACCELERATION_FIELD_NUMBER: _ClassVar[int]
     STREAM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    GOAL_FIELD_NUMBER: _ClassVar[int]
     group: str
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -206,7 +207,8 @@ class JointCommand(_message.Message):
     velocity: _containers.RepeatedScalarFieldContainer[float]
     acceleration: _containers.RepeatedScalarFieldContainer[float]
     stream_time_ns: int
-    def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., source: _Optional[str] = ..., recv_mono_ns: _Optional[int] = ..., parsed_mono_ns: _Optional[int] = ..., retargeted_mono_ns: _Optional[int] = ..., sent_mono_ns: _Optional[int] = ..., reply: _Optional[str] = ..., sequence: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., stream_time_ns: _Optional[int] = ...) -> None: ...
+    goal: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, group: _Optional[str] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., source: _Optional[str] = ..., recv_mono_ns: _Optional[int] = ..., parsed_mono_ns: _Optional[int] = ..., retargeted_mono_ns: _Optional[int] = ..., sent_mono_ns: _Optional[int] = ..., reply: _Optional[str] = ..., sequence: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., stream_time_ns: _Optional[int] = ..., goal: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class SimState(_message.Message):
     __slots__ = ("tick", "sim_time_ns", "device_time_ns", "qpos")
@@ -221,7 +223,7 @@ class SimState(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., device_time_ns: _Optional[int] = ..., qpos: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class ArmRetarget(_message.Message):
-    __slots__ = ("names", "position", "hold", "source_log_time_ns", "target_position", "target_quaternion", "position_error_mm", "orientation_error_deg", "q7", "manipulability", "objective", "branch", "limit_hits", "clamped", "grid_search", "compute_ns", "velocity", "acceleration")
+    __slots__ = ("names", "position", "hold", "source_log_time_ns", "target_position", "target_quaternion", "position_error_mm", "orientation_error_deg", "q7", "manipulability", "objective", "branch", "limit_hits", "clamped", "grid_search", "compute_ns", "velocity", "acceleration", "goal")
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
@@ -240,6 +242,7 @@ class ArmRetarget(_message.Message):
     COMPUTE_NS_FIELD_NUMBER: _ClassVar[int]
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
     ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    GOAL_FIELD_NUMBER: _ClassVar[int]
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
     hold: HoldReason
@@ -258,7 +261,8 @@ class ArmRetarget(_message.Message):
     compute_ns: int
     velocity: _containers.RepeatedScalarFieldContainer[float]
     acceleration: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., target_position: _Optional[_Iterable[float]] = ..., target_quaternion: _Optional[_Iterable[float]] = ..., position_error_mm: _Optional[float] = ..., orientation_error_deg: _Optional[float] = ..., q7: _Optional[float] = ..., manipulability: _Optional[float] = ..., objective: _Optional[float] = ..., branch: _Optional[int] = ..., limit_hits: _Optional[int] = ..., clamped: bool = ..., grid_search: bool = ..., compute_ns: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ...) -> None: ...
+    goal: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[_Union[HoldReason, str]] = ..., source_log_time_ns: _Optional[int] = ..., target_position: _Optional[_Iterable[float]] = ..., target_quaternion: _Optional[_Iterable[float]] = ..., position_error_mm: _Optional[float] = ..., orientation_error_deg: _Optional[float] = ..., q7: _Optional[float] = ..., manipulability: _Optional[float] = ..., objective: _Optional[float] = ..., branch: _Optional[int] = ..., limit_hits: _Optional[int] = ..., clamped: bool = ..., grid_search: bool = ..., compute_ns: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., goal: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class HandRetarget(_message.Message):
     __slots__ = ("side", "names", "position", "raw_position", "hold", "source_log_time_ns", "objective", "evaluations", "fingertip_error_mm", "pinch_error_mm", "projected_pairs", "limit_hits", "compute_ns", "pinch_distance_mm", "pinched")
