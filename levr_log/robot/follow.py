@@ -8,8 +8,10 @@ stream's own states reproduces its path, so the robot is where the target said a
 later. A segment that cannot be as short as its interval (a stream that breaks the limits) takes the
 time it needs, and the playback falls behind by that much; the time a stream rests in one place is
 given back, so the delay returns to `delay_s` at the next pause. When the stream runs dry the
-caller stops the joints within the limits (`Bridge.stop`); the next state starts the playback again,
-joined from wherever the joints are. Pure: no clock, no I/O — the caller says what time it is.
+caller stops the joints within the limits (`Bridge.stop`) and the delay doubles; the next state
+starts the playback again, joined from wherever the joints are, if that can be done on time — else
+the caller heads for the path's goal at rest until the path pauses (`Bridge.follow`). Pure: no
+clock, no I/O — the caller says what time it is.
 """
 
 from __future__ import annotations
