@@ -135,7 +135,13 @@ class Bridge:
             if sp is not None:
                 self.q, self.dq, self.ddq = sp
                 return
-            self.stop()  # the stream ran dry: a controlled stop from where it got to
+            # The stream ran dry: on to where the path was heading, at rest — what the sender's
+            # limiter does when no new frame comes — else a controlled stop from where it got to.
+            goal = self._follower.last_goal
+            if goal is None:
+                self.stop()
+            else:
+                self.set_target(goal)
         if not self._active:
             return
         result = plan_within_limits(lambda: self._otg.update(self._inp, self._out), self._inp)

@@ -8,7 +8,8 @@ stream's own states reproduces its path, so the robot is where the target said a
 later. A segment that cannot be as short as its interval (a stream that breaks the limits) takes the
 time it needs, and the playback falls behind by that much; the time a stream rests in one place is
 given back, so the delay returns to `delay_s` at the next pause. When the stream runs dry the
-caller stops the joints within the limits (`Bridge.stop`) and the delay doubles; the next state
+caller heads for the last state's goal at rest, as the sender's limiter would with no new frame (or,
+without a goal, stops the joints within the limits), and the delay doubles; the next state
 starts the playback again, joined from wherever the joints are, if that can be done on time — else
 the caller heads for the path's goal at rest until the path pauses (`Bridge.follow`). Pure: no
 clock, no I/O — the caller says what time it is.
@@ -115,6 +116,11 @@ class Follower:
         self.behind_s = 0.0  # how much later than `delay_s` the playback runs now
         self.stretched = 0  # segments that took longer than their interval
         self.dry = 0  # times the stream ran dry mid-playback
+
+    @property
+    def last_goal(self) -> np.ndarray | None:
+        """The goal of the last state played (None: none played, or it had none)."""
+        return None if self._seg_end_state is None else self._seg_end_state.goal
 
     def reset(self) -> None:
         self._queue.clear()

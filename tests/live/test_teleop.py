@@ -120,9 +120,11 @@ def test_live_end_to_end_through_the_clis(tmp_path):
     assert [c.sequence for c in cmds] == list(range(len(cmds)))
     anchors = [m for _, m in read(session, topics.SESSION_EVENTS) if m.kind == EV.ANCHOR]
     assert len(anchors) == 1 and len(anchors[0].values) == 7
-    # The sim followed: the measured arm ends near the last command sent.
+    # The sim followed: the measured arm ends near where the last command's path was heading (once
+    # the stream ends the server goes on to that goal, as the retargeting's limiter would).
     q_meas = positions(session, topics.ROBOT_ARM_STATE)
-    assert np.abs(q_meas[-1] - positions(session, topics.ROBOT_ARM_COMMAND)[-1]).max() < 0.1
+    assert len(cmds[-1].goal) == 7
+    assert np.abs(q_meas[-1] - np.array(cmds[-1].goal)).max() < 0.1
     # Offline re-retargeting through the CLI reproduces the live actions exactly.
     r = subprocess.run([*LEVR, "retarget", str(session), "--out", str(tmp_path / "derived")],
                        capture_output=True, text=True, timeout=300)

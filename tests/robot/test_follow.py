@@ -84,13 +84,20 @@ def test_rounded_states_cannot_be_joined_in_time():
     assert b._follower.stretched > 0
 
 
-def test_a_dry_stream_ends_in_a_controlled_stop():
+@pytest.mark.parametrize("with_goal", [True, False])
+def test_a_dry_stream_goes_on_to_its_goal_or_stops(with_goal):
     stream = limited_stream(1, n=120)
+    if not with_goal:
+        stream = [StreamState(s.t_s, s.q, s.dq, s.ddq) for s in stream]
     moving = [i for i, s in enumerate(stream) if np.abs(s.dq).max() > 0.3]
     cut = stream[: moving[len(moving) // 2]]  # the sender goes quiet at speed
-    b, q, dq, ddq, following = play(cut, extra_s=2.0)
+    b, q, dq, ddq, following = play(cut, extra_s=3.0)
     assert following.any() and not following[-1]
     assert not b.moving and np.abs(b.dq).max() == 0.0  # at rest, holding
+    if with_goal:  # where the sender's limiter would have taken it with no new frame
+        assert np.abs(b.q - cut[-1].goal).max() < 1e-9
+    else:  # braked: past the last state in the direction it moved, never back
+        assert np.abs(b.q - cut[-1].q).max() > 0.0
     assert b._follower.dry == 1 and b._follower.delay_s == 2 * FOLLOW_DELAY_S  # more room next time
     within_limits(dq, ddq)  # no jump into the stop: velocity and acceleration continuous
     assert (q >= LIM.q_min).all() and (q <= LIM.q_max).all()
