@@ -56,6 +56,14 @@ class Bridge:
         self._end_follow()
         self._apply(self.limits)
 
+    def put(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """The setpoint itself, for a caller that makes its own path (levr_cube's `path` control):
+        nothing is planned until the next target."""
+        self.q, self.dq = np.array(q, dtype=float), np.array(dq, dtype=float)
+        self.ddq = np.zeros_like(self.q)
+        self.target, self.stopping, self._active = None, False, False
+        self._end_follow()
+
     def follow(self, state: StreamState) -> None:
         """Pass through `state` (a stream's timed target, validated) `FOLLOW_DELAY_S` after its
         time, joined to the states before it (levr_log/robot/follow.py)."""

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from levr_log.embodiment import DEFAULT, Robot, load_embodiment
+from levr_log.errors import UserError
 from levr_log.export.presets import ENV_STATE_NAMES, preset
 from levr_log.render.renderer import SceneRenderer, load_scene
 from levr_log.render.timeline import frame_sim_ns
@@ -47,6 +48,13 @@ class CubeEnvConfig:
     episode_steps: int | None = None  # steps after reset without success → failure; None: no limit
     cameras: bool = True  # False: nothing is rendered (a state-only policy; `levr export --state-only`)
     environment_state: bool = False  # also observe the cube's pose (`levr export --environment-state`)
+    # How an action moves the robot. "path": the setpoint goes linearly from the previous action to
+    # this one over the step — the path the dataset's `action` describes between frames, as its
+    # robot followed it (FOLLOW) — at most at the joints' velocity limits. "limited": each action is
+    # a target reached at rest within the velocity, acceleration and jerk limits, as `levr
+    # serve-robot` does with the positions a policy sends; the robot then trails the actions by the
+    # braking distance, and a policy trained on followed demonstrations stalls (docs/evaluation.md).
+    control: str = "path"
 
 
 @dataclass
@@ -72,6 +80,8 @@ class CubeEnv:
 
     def __init__(self, config: CubeEnvConfig | None = None, robot: Robot | None = None) -> None:
         self.config = config or CubeEnvConfig()
+        if self.config.control not in ("path", "limited"):
+            raise UserError(f"control is 'path' or 'limited', not {self.config.control!r}")
         self.robot = robot if robot is not None else load_embodiment(self.config.embodiment)
         self.preset = preset("levr", self.robot)
         self.arm_dof, self.ee_dof = self.robot.arm_dof, self.robot.ee_dof
@@ -114,18 +124,41 @@ class CubeEnv:
         first = self.loop.begin()
         self.watch = OutcomeWatch(self.scene, time_limit_s=self._time_limit_s())
         self.seed, self.frame, self.counters = int(seed), 0, Counters()
+        self._last_q = np.concatenate([first.sample.q, first.sample.hand_q]) if self.ee_dof else first.sample.q.copy()
+        self._last_action = self._last_q.copy()
         self.watch.update(self._sim_ns(first), self.backend.data.qpos)
         return self._observe(first, None, None)
 
     def step(self, action: object) -> StepResult:
         if self.loop is None or self.watch is None:
             raise RuntimeError("reset() first")
-        refused = self._submit(action)
+        q, refused = self._checked(action)
+        if q is None and self.config.control == "path":
+            q = self._last_action  # refused: as if the previous action came again (never zeros)
+        elif q is not None:
+            self._last_action = q
         end_ns = int(frame_sim_ns(np.array([self.frame + 1]), self.config.fps, self.period_ns)[0])
         outcome = None
         tick = self.loop.latest
+        start_ns = self._sim_ns(tick)
+        if q is not None and self.config.control == "limited":
+            self.loop.submit(1, q[: self.arm_dof], q[self.arm_dof :] if self.ee_dof else None)
+        path = q is not None and self.config.control == "path"
+        if path:
+            # At most the velocity limit: an action further than a step's worth is reached later.
+            span_s = (end_ns - start_ns) / 1e9
+            v_max = np.concatenate([self.arm_limits.v_max, self.hand_limits.v_max])
+            dq = np.clip((q - self._last_q) / span_s, -v_max, v_max)
         while self._sim_ns(tick) < end_ns:
+            if path:
+                u = (self._sim_ns(tick) + self.period_ns - start_ns) / 1e9
+                sp = self._last_q + dq * min(u, span_s)
+                na = self.arm_dof
+                self.loop.arm.put(sp[:na], dq[:na])
+                self.loop.hand.put(sp[na:], dq[na:])
             tick = self.loop.step_once()
+        if path:
+            self._last_q = self._last_q + dq * span_s
             decided = self.watch.update(self._sim_ns(tick), tick.sim.qpos)
             outcome = outcome or decided
         self.frame += 1
@@ -163,22 +196,22 @@ class CubeEnv:
         end_ns = int(frame_sim_ns(np.array([n]), self.config.fps, self.period_ns)[0])
         return (end_ns - self.period_ns // 2) / 1e9
 
-    def _submit(self, action: object) -> str | None:
-        """The action to the loop as the robot plugin sends it to `serve-robot`, or why it was refused."""
+    def _checked(self, action: object) -> tuple[np.ndarray | None, str | None]:
+        """The action clipped to the joint limits, as the robot plugin sends it to `serve-robot`, or
+        None and why it was refused (the robot then holds)."""
         assert self.loop is not None
         try:
             a = checked(action, self.action_dim, "action")
         except InvalidTarget as e:
             self.counters.refused += 1
             self.counters.reasons["invalid"] = self.counters.reasons.get("invalid", 0) + 1
-            return str(e)
+            return None, str(e)
         q = np.clip(a, self.action_low, self.action_high)
         outside = float(np.abs(q - a).max())
         if outside > 0.0:
             self.counters.clipped += 1
             self.counters.max_clip_rad = max(self.counters.max_clip_rad, outside)
-        self.loop.submit(1, q[: self.arm_dof], q[self.arm_dof :] if self.ee_dof else None)
-        return None
+        return q, None
 
     def _sim_ns(self, tick: Tick) -> int:
         assert tick.sim is not None

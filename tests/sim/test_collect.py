@@ -209,3 +209,30 @@ def test_a_failed_attempt_exports_as_a_failure(tmp_path: Path, monkeypatch):
     assert t_fail > t_end + 2e9
     res = export(ExportRequest([r.path], repo_id="local/miss", root=tmp_path / "ds"))
     assert [e.outcome for e in res.episodes] == ["failure"]
+
+
+@pytest.mark.parametrize("control", ["path", "limited"])
+def test_the_env_plays_actions_as_the_path_the_robot_followed(episode: Path, control: str):
+    # The recorded demonstration's actions on the export's 30 fps grid, played into `levr_cube`:
+    # with `path` control the arm is at each action a step later, as it was when recorded; with
+    # `limited` (each action a target reached at rest) it trails them — the control for the first.
+    from levr_log.sim.env import CubeEnv, CubeEnvConfig
+
+    with LogFile(episode) as lf:
+        ta = np.array([m.log_time_ns for m in lf.messages([topics.RETARGET_ARM])])
+        qa = np.array([list(m.msg.position) for m in lf.messages([topics.RETARGET_ARM])])
+        th = np.array([m.log_time_ns for m in lf.messages([topics.RETARGET_HAND])])
+        qh = np.array([list(m.msg.position) for m in lf.messages([topics.RETARGET_HAND])])
+    grid = np.arange(ta[0], ta[0] + 8_000_000_000, round(1e9 / 30))
+    actions = np.concatenate([_latest(ta, qa, grid), _latest(th, qh, grid)], axis=1)
+    env = CubeEnv(CubeEnvConfig(cameras=False, control=control))
+    try:
+        env.reset(0)
+        arm = np.array([env.step(a).state[:7] for a in actions])
+    finally:
+        env.close()
+    err = np.abs(actions[:-1, :7] - arm[:-1]).max(axis=1)  # the state after step t, against action t
+    if control == "path":
+        assert np.percentile(err, 95) <= 0.05
+    else:
+        assert np.percentile(err, 95) > 0.1

@@ -41,6 +41,10 @@ class LevrCubeEnvConfig(EnvConfig):
     # exported with `--environment-state` (the cube's pose; privileged, so off by default).
     cameras: bool = True
     environment_state: bool = False
+    # How an action moves the robot: "path" (linear from action to action, the path the dataset's
+    # action describes, as the recorded robot followed it) or "limited" (each one reached at rest, as
+    # `levr serve-robot` does with positions). levr_log/sim/env.py says more.
+    control: str = "path"
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -78,5 +82,6 @@ class LevrCubeEnvConfig(EnvConfig):
             "episode_log": self.episode_log,
             "cameras": self.cameras,
             "environment_state": self.environment_state,
+            "control": self.control,
             "max_episode_steps": self.episode_length,
         }

@@ -29,11 +29,11 @@ class LevrCubeGymEnv(gym.Env):
 
     def __init__(self, embodiment: str = "franka_xhand", fps: int = 30, width: int = 320, height: int = 240,
                  episode_length: int = 600, task_text: str = "", render_mode: str = "rgb_array", episode_log: str | None = None,
-                 cameras: bool = True, environment_state: bool = False) -> None:
+                 cameras: bool = True, environment_state: bool = False, control: str = "path") -> None:
         super().__init__()
         self.core = CubeEnv(CubeEnvConfig(embodiment=embodiment, fps=fps, width=width, height=height,
                                           episode_steps=episode_length, cameras=cameras,
-                                          environment_state=environment_state))
+                                          environment_state=environment_state, control=control))
         self.metadata = {**self.metadata, "render_fps": fps}
         self.render_mode = render_mode
         self.task = self.task_description = task_text
