@@ -13,7 +13,8 @@ Rules and default tolerances (export at `fps`, default 30 Hz; `T = 1/fps`):
 | operator wrist + landmarks (levr preset) | `/vr/<side>_hand` | latest at or before the tick | age ≤ 100 ms | `tracking_valid = 0`, last value held |
 
 The grid starts at the first frame of the first camera (by name) at which every source can be
-sampled — so that camera's frames land exactly on ticks — and runs while every source can. A sim
+sampled — so that camera's frames land exactly on ticks — and runs while every source can, to the
+last action at the latest. A sim
 session's grid is instead one tick per 1/fps of *simulated* time (levr_log/render/timeline.py),
 placed at the host times the sim reached those instants: its rendered frames sit exactly there,
 and robot state and actions are sampled at the same host times, however late the sim ran. If the
@@ -287,7 +288,10 @@ def _valid_span(src: _Source, sim=None) -> tuple[int, int]:
     if src.rule == "nearest":
         return before(t[0]), after(t[-1])
     if src.rule == "latest":
-        return int(t[0]), after(t[-1])
+        # An action track ends the episode at its last sample: past it the robot goes on to where that
+        # command was heading (a followed path's goal, a plan's target), and repeating the command
+        # there for up to its tolerance gave frames whose action the robot no longer did.
+        return int(t[0]), int(t[-1]) if src.feature.endswith(" action") else after(t[-1])
     return int(t[0]), int(t[-1])
 
 
