@@ -1,6 +1,6 @@
 """B16 — damaged files through every reader: `levr info`, `recover`, `catalog`, `retarget` and `export`.
 
-Inputs are real: a `levr demo` session with its rendered `.cameras.mcap`, and a `levr capture` of a
+Inputs are real: 3 s of the `levr demo` teleoperation (`levr collect`) with its rendered `.cameras.mcap`, and a `levr capture` of a
 stand-in Quest's two tracked hands (no robot state). Each damaged copy (tests/reliability/mutate.py:
 flips, cuts, zeroed and duplicated ranges, splices of the two sessions, a chunk's length or header
 rewritten, a summary section that lies) goes through the CLI's own entry point (`levr_log.cli.main`,
@@ -56,7 +56,8 @@ CHEAP, HEAVY = ("info", "recover", "catalog"), ("retarget", "export")
 
 # -- inputs ----------------------------------------------------------------------------------------
 def make_inputs(work: Path) -> dict[str, Path]:
-    """A `levr demo` session and its cameras file, and a capture of two hands from `levr sim-quest`."""
+    """A short `levr demo` session (its `levr collect` teleoperation) and its cameras file, and a capture of
+    two hands from `levr sim-quest`."""
     import socket
 
     from tests.fixtures.net import free_port
@@ -65,7 +66,11 @@ def make_inputs(work: Path) -> dict[str, Path]:
     made = {"session": demo / "session.mcap", "cameras": demo / "session.cameras.mcap", "hands": hands}
     if all(p.exists() for p in made.values()):  # --work kept them from an earlier run
         return made
-    subprocess.run([*LEVR, "demo", "--out", str(demo), "--seconds", "3"], check=True, capture_output=True)
+    # 3 s of the demo's teleoperation (levr collect, a failure at its time limit) and its three cameras.
+    subprocess.run([*LEVR, "collect", "--out", str(demo), "--episodes", "1", "--time-limit", "3"], check=True,
+                   capture_output=True)
+    (demo / "episode_00000.mcap").rename(made["session"])
+    subprocess.run([*LEVR, "render", str(made["session"])], check=True, capture_output=True)
     port = free_port()
     cap = subprocess.Popen([*LEVR, "capture", "--out", str(hands), "--tcp-port", str(port), "--udp-port", "0",
                             "--duration", "6", "--task", "two hands"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

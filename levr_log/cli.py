@@ -101,18 +101,18 @@ def recover(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Directory for the demo's artefacts (replaced on every run).")] = Path("demo_out"),
-    seconds: Annotated[float | None, typer.Option(help="Length of the live teleoperation (default: one orange-cube pick by the stand-in, 18.5 s).")] = None,
 ) -> None:
-    """Run the whole chain on the embedded default, no hardware: a sim robot server and a stand-in
-    Quest drive live teleop with three rendered cameras; the session is re-retargeted offline with a
-    second parameter set (metrics side by side), exported to LeRobot and reloaded, replayed into
-    MuJoCo to a video, and written as a Rerun recording and an HTML report.
+    """Run the whole chain on the embedded default, no hardware: the stand-in operator teleoperates
+    the sim robot (Quest receiver, live retargeting, 1 kHz control, in lockstep on simulated time), its
+    three cameras are rendered, the session is re-retargeted offline with a second parameter set
+    (metrics side by side), exported to LeRobot and reloaded, replayed into MuJoCo to a video, and
+    written as a Rerun recording and an HTML report.
 
     Example: levr demo --out demo_out
     """
     from levr_log.demo import run_demo
 
-    run_demo(out, seconds)
+    run_demo(out)
 
 
 @app.command()

@@ -21,7 +21,7 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
                          text=True, env=env, timeout=900, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, (res.stdout + res.stderr)[-4000:]
     named = re.findall(r"^  (/\S+)$", res.stdout, flags=re.M)
-    assert len(named) == 9, res.stdout[-2000:]
+    assert len(named) == 8, res.stdout[-2000:]
     assert "refused, not padded" not in res.stdout and "recording it again" not in res.stdout
     for p in named:
         assert os.path.exists(p), p
@@ -31,12 +31,11 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
     session = out / "session.mcap"
     with LogFile(session) as lf:
         counts = {c.topic: c.count for c in lf.channels}
-    # The demo stops the recording while the stand-in still streams (as an operator would): the frames that
-    # arrive while the stop is under way are recorded but may not be retargeted. That tail stays short — the
-    # export below refuses an action track that ends over 1 s early — and everything before it is retargeted.
+    # In lockstep every tracking frame is retargeted and sent, and the scene judged the pick.
     hands, arm = counts[topics.VR_RIGHT_HAND], counts[topics.RETARGET_ARM]
-    assert hands > 500 and 0.9 * hands <= arm <= hands, (hands, arm)
-    # The sim's state at every tick; how many ticks the recording held is how fast the sim ran.
+    assert hands > 500 and arm == hands == counts[topics.ROBOT_ARM_COMMAND], counts
+    assert "the simulation judged the attempt: SUCCESS" in res.stdout
+    # The sim's state at every tick.
     assert counts[topics.SIM_STATE] > 1000 and not any(t.startswith("/camera/") for t in counts)
     with SessionReader([session]) as r:
         sim_ns = [m.msg.sim_time_ns for m in r.messages([topics.SIM_STATE])]
@@ -55,6 +54,12 @@ def test_demo_runs_and_every_artefact_opens(tmp_path):
 
     ds = LeRobotDataset("local/levr_demo", root=out / "dataset", video_backend="pyav")
     assert ds.meta.total_episodes == 1 and len(ds) > 100
+    # The action is what the robot does: the arm is where action[t] said one frame later, to the last frame.
+    names_a, names_s = ds.meta.features["action"]["names"], ds.meta.features["observation.state"]["names"]
+    arm = [names_s.index(n) for n in names_a[:7]]
+    act = np.stack([np.asarray(a) for a in ds.hf_dataset["action"]])[:, :7]
+    state = np.stack([np.asarray(x) for x in ds.hf_dataset["observation.state"]])[:, arm]
+    assert np.abs(act[:-1] - state[1:]).max() < 0.05
     from levr_log.export.provenance import read_provenance
 
     features = read_provenance(out / "dataset")["episodes"][0]["features"]
