@@ -36,7 +36,7 @@ demo: $(STAMP)
 	$(VENV)/bin/levr demo --out demo_out
 
 test: $(STAMP) chromium
-	@echo "==> [3/3] the test suite on two workers, a file per worker at a time (about 15 minutes on 2 cores; the slowest tests run real LeRobot CLIs and a Ray cluster)"
+	@echo "==> [3/3] the test suite on two workers, a file per worker at a time (about 25 minutes on 2 cores; the slowest tests run real LeRobot CLIs and a Ray cluster)"
 	$(PY) -m pytest -q -n 2 --dist loadfile --durations=30 -p no:cacheprovider
 
 # Both commands beside two CPU hogs: what a slower, busier machine of this kind does to them.
