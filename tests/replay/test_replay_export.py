@@ -24,7 +24,7 @@ def test_replay_log_exports_to_a_loadable_lerobot_dataset(tmp_path, quest_sessio
                         "--root", str(root), "--preset", "lefranx"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     ds = LeRobotDataset("test/replay", root=root, video_backend="pyav")
-    assert ds.num_episodes == 1 and ds.num_frames > 60  # ~2.5 s at 30 fps
+    assert ds.num_episodes == 1 and 58 <= ds.num_frames <= 61  # 2 s of actions at 30 fps, ending at the last
     item = ds[0]
     for cam in ("overhead", "tpv", "wrist"):  # lefranx calls the third-person camera tpv
         assert item[f"observation.images.{cam}"].shape == (3, 240, 320)
