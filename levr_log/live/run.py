@@ -217,6 +217,7 @@ def summary_lines(s: TeleopSummary) -> list[str]:
         f"robot {s.robot}: {s.counters.get('sent', 0)} commands sent, {s.counters.get('refused', 0)} refused, "
         f"{sum(v for k, v in s.counters.items() if k.startswith('failed/'))} frames not sent, "
         f"{s.counters.get('superseded', 0)} superseded by a newer frame while the robot was busy, "
+        f"{s.counters.get('skipped/late', 0)} skipped as late by the retargeting, "
         f"{s.counters.get('anchors', 0)} anchors",
     ]
     if lat:

@@ -202,7 +202,7 @@ class Teleop:
             self._anchor(mono_ns - 3, "teleop start")
         if topic == self.pipeline.hand_topic or self.pipeline.params.clutch_on_left_fist:
             self._clutch_transitions(msg, mono_ns)
-        self._retarget.submit(topic, msg, self.recorder.clock.to_log_ns(mono_ns), (msg, mono_ns))
+        self._retarget.submit(topic, msg, self.recorder.clock.to_log_ns(mono_ns), (msg, mono_ns), received_mono_ns=mono_ns)
 
     def _on_result(self, ctx, outputs, retargeted: int, error: str | None) -> None:
         """A step's outputs (on the caller's thread inline, on the worker's reader thread otherwise):
@@ -213,6 +213,12 @@ class Teleop:
         if ctx is None or not outputs:
             return
         msg, mono_ns = ctx
+        if outputs[0][0] == topics.SESSION_EVENTS:
+            # Too late to retarget (a newer frame was waiting): FRAME_SKIPPED, just before the frame, so
+            # offline retargeting skips it too. The robot keeps heading for the last target.
+            self.recorder.put(topics.SESSION_EVENTS, outputs[0][1], mono_ns - 1)
+            self.counters["skipped/late"] += 1
+            return
         arm = hand = None
         for out_topic, out in outputs:
             self.recorder.put(out_topic, out, mono_ns, retargeted)

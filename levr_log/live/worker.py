@@ -8,6 +8,12 @@ back. The steps reach the process in the order they were submitted (frames and t
 shape them: ANCHOR, clutch), so its outputs are exactly those of the inline pipeline — and of
 `levr retarget` on the recording.
 
+A live pipeline must not fall behind the operator: on a starved host (CI beside a Ray cluster) the
+process took every frame in order and ran up to 2.4 s late, so the robot got seconds-old commands.
+A frame of the retargeted hand received more than LATE_S ago is skipped when a newer one is already
+waiting: the latency stays near LATE_S however slow the host, and the skip goes back to the caller
+as a FRAME_SKIPPED event, recorded just before the frame, which makes `levr retarget` skip it too.
+
 Fail closed: if the process dies, every step in flight and every later one comes back as an error
 (nothing is sent for it: the robot keeps its last target and its watchdog holds).
 """
@@ -18,17 +24,20 @@ import multiprocessing as mp
 import signal
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 from google.protobuf.message import Message
 
 from levr_log.errors import UserError
+from levr_log.log import topics
 from levr_log.log.pb import levr_pb2 as pb
 from levr_log.retarget import RetargetPipeline
 
 # (context, outputs, retargeted_mono_ns, error): what every submitted step comes back as.
 OnResult = Callable[[object, list[tuple[str, Message]], int, str | None], None]
 START_TIMEOUT_S = 120.0  # importing Pinocchio and building the models, on a slow, busy machine
+LATE_S = 0.1  # a frame this old (since it was received) gives way to a newer one waiting
 
 
 class InlineRetarget:
@@ -39,7 +48,9 @@ class InlineRetarget:
         self.on_result = on_result
         self.clock = clock  # stamps "retargeted"; lockstep collection passes the sim's clock
 
-    def submit(self, topic: str, msg: Message, log_ns: int, ctx: object = None) -> None:
+    def submit(self, topic: str, msg: Message, log_ns: int, ctx: object = None,
+               received_mono_ns: int | None = None) -> None:
+        """Step `msg` now (never late: the caller waits for it)."""
         try:
             outputs = self.pipeline.step(topic, msg, log_ns)
         except Exception as e:  # noqa: BLE001 — a retargeting bug must not move the robot
@@ -71,17 +82,33 @@ def _serve(conn, params_yaml: str, robot_yaml: str, robot_label: str) -> None:
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
     conn.send(("ready", params.hash, pipeline.robot.hash))
+    waiting: deque = deque()
+    last_taken_ns = None  # log time of the last frame retargeted
     while True:
         try:
-            item = conn.recv()
+            if not waiting:
+                waiting.append(conn.recv())
+            while conn.poll():  # everything already sent: whether a newer frame waits
+                waiting.append(conn.recv())
         except (EOFError, OSError):
             return
+        item = waiting.popleft()
         if item is None:
             return
-        seq, topic, kind, data, log_ns = item
+        seq, topic, kind, data, log_ns, received_ns = item
         try:
             msg = getattr(pb, kind).FromString(data)
-            outputs, error = pipeline.step(topic, msg, log_ns), None
+            if topic == pipeline.hand_topic and _late(received_ns, log_ns, last_taken_ns, topic, waiting):
+                skipped = pb.SessionEvent(kind=pb.SessionEvent.FRAME_SKIPPED, source="teleop",
+                                          text=f"live retargeting skipped a frame received "
+                                               f"{(time.monotonic_ns() - received_ns) / 1e6:.0f} ms ago")
+                pipeline.step(topics.SESSION_EVENTS, skipped, log_ns - 1)
+                pipeline.step(topic, msg, log_ns)  # the pipeline skips it, as offline will
+                outputs, error = [(topics.SESSION_EVENTS, skipped)], None
+            else:
+                if topic == pipeline.hand_topic:
+                    last_taken_ns = log_ns
+                outputs, error = pipeline.step(topic, msg, log_ns), None
         except Exception as e:  # noqa: BLE001 — the parent fails the frame closed
             outputs, error = [], f"{type(e).__name__}: {e}"
         done_ns = time.monotonic_ns()
@@ -89,6 +116,14 @@ def _serve(conn, params_yaml: str, robot_yaml: str, robot_label: str) -> None:
             conn.send((seq, [(t, type(m).__name__, m.SerializeToString()) for t, m in outputs], done_ns, error))
         except (BrokenPipeError, OSError):
             return  # the parent is gone
+
+
+def _late(received_ns: int, log_ns: int, last_taken_ns: int | None, topic: str, waiting) -> bool:
+    """Skip this frame: older than LATE_S, a newer frame of its hand waits, and it is not after a
+    frame of the same receive time that was taken (a recv() of several frames gives them one time,
+    and FRAME_SKIPPED skips the *next* frame offline: the skipped ones must come first)."""
+    return (time.monotonic_ns() - received_ns > LATE_S * 1e9 and log_ns != last_taken_ns
+            and any(w is not None and w[1] == topic for w in waiting))
 
 
 class RetargetProcess:
@@ -128,7 +163,11 @@ class RetargetProcess:
     def pid(self) -> int | None:
         return self._proc.pid
 
-    def submit(self, topic: str, msg: Message, log_ns: int, ctx: object = None) -> None:
+    def submit(self, topic: str, msg: Message, log_ns: int, ctx: object = None,
+               received_mono_ns: int | None = None) -> None:
+        """Step `msg` in order; `received_mono_ns` (a frame's receive time, default now) is what
+        its lateness is counted from."""
+        received = time.monotonic_ns() if received_mono_ns is None else received_mono_ns
         with self._lock:
             if self._dead is None:
                 seq = self._seq
@@ -136,7 +175,7 @@ class RetargetProcess:
                 self._pending[seq] = ctx
                 try:
                     # Protobuf bytes, not pickles: levr's generated module does not pickle by name.
-                    self._conn.send((seq, topic, type(msg).__name__, msg.SerializeToString(), log_ns))
+                    self._conn.send((seq, topic, type(msg).__name__, msg.SerializeToString(), log_ns, received))
                     return
                 except (OSError, ValueError) as e:
                     self._pending.pop(seq, None)

@@ -9,6 +9,7 @@ plugin, which end effector — `/retarget/hand` carries a hand's or a gripper's 
 the current target (the embodiment's home pose before the first frame); it re-anchors after an
 ANCHOR event, a RECENTRE, the end of a clutch and `reset()`.
 A clutch (CLUTCH_ENGAGED … CLUTCH_RELEASED, or the legacy left fist closed) holds both branches.
+A FRAME_SKIPPED event skips the next frame of the hand (live mode had no time for it).
 
 Holds repeat the last targets with a reason; they are never zeros. `compute_ns` is the only
 non-deterministic field of the outputs.
@@ -72,6 +73,7 @@ class RetargetPipeline:
         self._clutch_event = False
         self._clutch_fist = False
         self._was_clutched = False
+        self._skip = 0  # frames of the hand still to skip (FRAME_SKIPPED events before them)
 
     # -- inputs ------------------------------------------------------------------------------------
     def step(self, topic: str, msg: Message, log_time_ns: int) -> list[tuple[str, Message]]:
@@ -83,6 +85,10 @@ class RetargetPipeline:
         if self.params.clutch_on_left_fist and msg.left_fist != _FIST_ABSENT:
             self._clutch_fist = msg.left_fist == _FIST_CLOSED
         if topic != self.hand_topic:
+            return []
+        if self._skip:
+            self._skip -= 1
+            self.counters["frames_skipped"] += 1
             return []
         return self._on_frame(msg, log_time_ns)
 
@@ -101,6 +107,8 @@ class RetargetPipeline:
             self._clutch_event = True
         elif kind == _EV.CLUTCH_RELEASED:
             self._clutch_event = False
+        elif kind == _EV.FRAME_SKIPPED:
+            self._skip += 1
 
     # -- one tracking frame --------------------------------------------------------------------------
     def _on_frame(self, msg: pb.HandTracking, t_ns: int) -> list[tuple[str, Message]]:

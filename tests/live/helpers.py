@@ -26,7 +26,7 @@ def taken(teleop) -> int:
     """Tracking frames of the retargeted hand that teleop has been through (each is offered to the
     robot or failed to retarget)."""
     c = dict(teleop.counters)  # one C call: the teleop threads may add a key meanwhile
-    return c.get("offered", 0) + c.get("failed/retarget", 0)
+    return c.get("offered", 0) + c.get("failed/retarget", 0) + c.get("skipped/late", 0)
 
 
 def settled(teleop) -> bool:
@@ -110,14 +110,29 @@ def run_live(out: Path, robot_port: int, motion, *, seconds: float, dialect: str
 
 
 def assert_accounted(counters: dict, frames: int) -> None:
-    """Every retargeted frame went to the robot, or is counted as not sent, and why."""
+    """Every frame was retargeted or skipped as late, and every retargeted one went to the robot or is
+    counted as not sent, and why."""
     c = counters
-    assert c["offered"] == frames - c.get("failed/retarget", 0)
+    assert c["offered"] == frames - c.get("failed/retarget", 0) - c.get("skipped/late", 0)
     assert c["sent"] + c.get("superseded", 0) + c.get("not_sent/closing", 0) + c.get("failed/robot", 0) \
         == c["offered"]
     # How many a busy machine superseded (the robot still busy with the previous one) is its speed;
     # that commands went out and the newest was not dropped on closing is not.
     assert c["sent"] > 0 and c.get("not_sent/closing", 0) == 0
+
+
+def kept_frames(path: Path) -> list[int]:
+    """Indices (in log order) of the right hand's frames that live retargeting took: all but those a
+    FRAME_SKIPPED event 1 ns before them names (a starved host; levr_log/live/worker.py)."""
+    from levr_log.log import topics as t
+    from levr_log.log.pb import levr_pb2 as pb
+
+    frames = [ts for ts, _ in read(path, t.VR_RIGHT_HAND)]
+    skipped: set[int] = set()
+    for ts, ev in read(path, t.SESSION_EVENTS):
+        if ev.kind == pb.SessionEvent.FRAME_SKIPPED:  # the first frame at ts + 1 not yet skipped
+            skipped.add(next(i for i, f in enumerate(frames) if f == ts + 1 and i not in skipped))
+    return [i for i in range(len(frames)) if i not in skipped]
 
 
 def read(path: Path, topic: str) -> list:

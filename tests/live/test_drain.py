@@ -80,3 +80,54 @@ def test_the_retargeting_process_outlives_the_signals_that_stop_teleop():
     finally:
         w.close()
     assert not w._proc.is_alive()  # and told to stop, it does
+
+
+def test_late_frames_give_way_to_the_newest_and_offline_skips_the_same():
+    """A stalled retargeting process (SIGSTOP: a starved host) wakes to frames received long ago: each
+    one a newer frame waits behind is skipped (a FRAME_SKIPPED event for the caller to record), the
+    newest is retargeted, and a pipeline fed those events offline gives the same outputs."""
+    from levr_log.live.worker import LATE_S
+    from levr_log.log.pb import levr_pb2 as pb
+
+    results: list[tuple[object, list]] = []
+    done = threading.Event()
+
+    def on_result(ctx, outputs, retargeted_ns, error) -> None:
+        assert error is None
+        results.append((ctx, outputs))
+        if ctx == "fresh 1":
+            done.set()
+
+    params, robot = load_params(), load_embodiment()
+    w = RetargetProcess(RetargetPipeline(params, robot), on_result)
+    frames = [hand_msg(orange_cube().frame(0.5 + i / 70, "right")) for i in range(8)]
+    log_ns = [1_000_000_000 + i * 14_000_000 for i in range(8)]
+    try:
+        os.kill(w.pid, signal.SIGSTOP)
+        try:
+            old = time.monotonic_ns() - round(5 * LATE_S * 1e9)
+            for i in range(6):  # all in the pipe before the process runs again
+                w.submit(topics.VR_RIGHT_HAND, frames[i], log_ns[i], f"old {i}", received_mono_ns=old)
+            now = time.monotonic_ns()
+            for i in (6, 7):  # fresh: taken in order, even with a newer one waiting
+                w.submit(topics.VR_RIGHT_HAND, frames[i], log_ns[i], f"fresh {i - 6}", received_mono_ns=now)
+        finally:
+            os.kill(w.pid, signal.SIGCONT)
+        assert done.wait(120), "no result came back"
+    finally:
+        w.close()
+    assert [c for c, _ in results] == [f"old {i}" for i in range(6)] + ["fresh 0", "fresh 1"]
+    kinds = [[t for t, _ in out] for _, out in results]
+    assert kinds == [[topics.SESSION_EVENTS]] * 6 + [[topics.RETARGET_ARM, topics.RETARGET_HAND]] * 2
+    assert all(out[0][1].kind == pb.SessionEvent.FRAME_SKIPPED for _, out in results[:6])
+
+    offline = RetargetPipeline(params, robot)  # the recording: each event 1 ns before its frame
+    for i in range(8):
+        if i < 6:
+            offline.step(topics.SESSION_EVENTS, results[i][1][0][1], log_ns[i] - 1)
+        out = offline.step(topics.VR_RIGHT_HAND, frames[i], log_ns[i])
+        if i < 6:
+            assert out == []
+        else:
+            live = results[i][1]
+            assert [(t, list(m.position)) for t, m in out] == [(t, list(m.position)) for t, m in live]

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ from levr_log.retarget import load_params, retarget_session
 from levr_log.robot import build_server
 from tests.fixtures.net import free_port
 from tests.fixtures.wait import last_stats, peek, wait_until
-from tests.live.helpers import after_frame, assert_accounted, positions, read, run_live
+from tests.live.helpers import after_frame, assert_accounted, kept_frames, positions, read, run_live
 
 LEVR = [sys.executable, "-m", "levr_log.cli"]
 EV = pb.SessionEvent
@@ -103,9 +104,10 @@ def test_live_end_to_end_through_the_clis(tmp_path):
                                                    topics.RETARGET_ARM, topics.ROBOT_ARM_COMMAND,
                                                    topics.ROBOT_HAND_COMMAND, topics.ROBOT_ARM_STATE)}
     assert counts[topics.VR_RAW] == 4 * 280 and counts[topics.VR_RIGHT_HAND] == counts[topics.VR_LEFT_HAND] == 280
-    assert counts[topics.RETARGET_ARM] == 280  # every frame retargeted live ...
-    # ... and commanded, unless the robot was still busy with the previous one (then superseded).
     stats = last_stats(session)
+    assert counts[topics.RETARGET_ARM] == 280 - stats.get("teleop/skipped/late", 0)  # every frame retargeted live ...
+    # ... (unless it was late, on a starved host) and commanded, unless the robot was still busy with
+    # the previous one (then superseded).
     assert 0 < counts[topics.ROBOT_ARM_COMMAND] == counts[topics.ROBOT_HAND_COMMAND] == stats["teleop/sent"] <= 280
     assert_accounted({k.removeprefix("teleop/"): v for k, v in stats.items() if k.startswith("teleop/")}, 280)
     # The 1 kHz robot state over the whole recording: every tick in the file or counted as missed.
@@ -141,8 +143,9 @@ def teleop_done(session, frames: int) -> bool:
     counters are in the recording's /capture/stats, once a second)."""
     copy = peek(session)
     c = {k.removeprefix("teleop/"): v for k, v in last_stats(copy.output).items() if k.startswith("teleop/")}
-    return (copy.per_topic[topics.RETARGET_ARM] >= frames and c.get("offered", 0) >= frames
-            and c.get("sent", 0) + c.get("superseded", 0) + c.get("failed/robot", 0) >= c["offered"])
+    skipped = c.get("skipped/late", 0)  # a starved host: late frames gave way to newer ones
+    return (copy.per_topic[topics.RETARGET_ARM] + skipped >= frames and c.get("offered", 0) + skipped >= frames
+            and c.get("sent", 0) + c.get("superseded", 0) + c.get("failed/robot", 0) >= c.get("offered", 0))
 
 
 def clutch_motion() -> Motion:
@@ -164,9 +167,9 @@ def key_between(down: int, up: int):
     return on_update
 
 
-def fist_frames(motion: Motion, frames: int) -> int:
+def fist_indices(motion: Motion, frames: int) -> set[int]:
     """Frames the stand-in streams with the left fist closed (frame k shows the motion at k / 70 s)."""
-    return sum(motion.frame(k * (1 / 70), "left").left_fist == "closed" for k in range(frames))
+    return {k for k in range(frames) if motion.frame(k * (1 / 70), "left").left_fist == "closed"}
 
 
 def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, sim_server):
@@ -182,8 +185,11 @@ def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, s
         (EV.CLUTCH_ENGAGED, "key"), (EV.CLUTCH_RELEASED, "key"), (EV.ANCHOR, "clutch released (key)"),
     ]
     holds = [m.hold for _, m in read(run.out, topics.RETARGET_ARM)]
-    assert len(holds) == 245  # 3.5 s at 70 Hz
-    assert holds.count(pb.HOLD_CLUTCH) == fist_frames(clutch_motion(), 245) + (up - down)  # ~0.8 s of fist + 0.3 s of key
+    kept = kept_frames(run.out)  # all 245 (3.5 s at 70 Hz) unless a starved host skipped late ones
+    assert len(read(run.out, topics.VR_RIGHT_HAND)) == 245 and len(holds) == len(kept)
+    fist = fist_indices(clutch_motion(), 245)
+    clutched = [k for k in kept if k in fist or down < k <= up]  # ~0.8 s of fist + 0.3 s of key
+    assert holds.count(pb.HOLD_CLUTCH) == len(clutched) and len(fist) + (up - down) >= len(clutched) > 70
     # Re-anchoring uses the measured arm: each ANCHOR carries 7 joint positions of the sim arm.
     assert all(len(m.values) == 7 for _, m in events if m.kind == EV.ANCHOR)
     assert_offline_equals_live(run.out, tmp_path)
@@ -192,6 +198,36 @@ def test_clutch_from_left_fist_and_key_reanchors_and_replays_offline(tmp_path, s
 def test_live_orange_cube_replays_offline_identically(tmp_path, sim_server):
     run = run_live(tmp_path / "cube.mcap", sim_server.port, orange_cube(), seconds=3.0)
     assert_accounted(run.summary.counters, 210)
+    assert_offline_equals_live(run.out, tmp_path)
+
+
+def test_a_stalled_retargeting_process_skips_late_frames_and_still_replays_offline(tmp_path, sim_server):
+    """A starved host, made certain: the retargeting process is stopped for 1.5 s mid-stream. It does
+    not then work through 1.5 s of old frames while the robot gets ever staler commands (CI once saw
+    2.4 s): the late ones are skipped, recorded as FRAME_SKIPPED, and offline skips them too."""
+    stalled = {}
+
+    def stall(teleop):
+        assert wait_until(lambda: teleop.counters["sent"] >= 20)
+        pid = teleop._retarget.pid
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            stalled["at"] = dict(teleop.counters)
+            time.sleep(1.5)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+
+    run = run_live(tmp_path / "stalled.mcap", sim_server.port, orange_cube(), seconds=4.0, during=stall)
+    c = run.summary.counters
+    assert_accounted(c, 280)
+    assert c["skipped/late"] >= 30, c  # ~100 frames came in while it was stopped; all but the newest are late
+    skips = [m for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.FRAME_SKIPPED]
+    assert len(skips) == c["skipped/late"] and len(kept_frames(run.out)) == 280 - len(skips)
+    # Hardly a command after the stall was made from a frame half as old as it (the one in flight when
+    # it began is); worked through in order, the backlog gave dozens.
+    cmds = [m for _, m in read(run.out, topics.ROBOT_ARM_COMMAND)]
+    late = [(m.sent_mono_ns - m.recv_mono_ns) / 1e6 for m in cmds if m.sent_mono_ns - m.recv_mono_ns > 0.75e9]
+    assert len(late) <= 3, late
     assert_offline_equals_live(run.out, tmp_path)
 
 
@@ -212,9 +248,11 @@ def test_robot_going_away_holds_and_keeps_recording(tmp_path):
     assert c["sent"] <= at_loss["sent"] + 1  # frames after the loss were not sent (one may have been in flight) ...
     errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
     assert any(e.startswith("robot: ") for e in errors)
-    # ... and the recording still holds every tracking frame, retargeted (their spacing in the log
-    # is not checked: on a busy machine this process, the stand-in Quest included, stalls at times).
-    assert len(read(run.out, topics.VR_RIGHT_HAND)) == len(read(run.out, topics.RETARGET_ARM)) == 175
+    # ... and the recording still holds every tracking frame, retargeted or skipped as late (their
+    # spacing in the log is not checked: on a busy machine this process, the stand-in Quest
+    # included, stalls at times).
+    assert len(read(run.out, topics.VR_RIGHT_HAND)) == 175
+    assert len(read(run.out, topics.RETARGET_ARM)) == len(kept_frames(run.out)) == 175 - c.get("skipped/late", 0)
     sent = positions(run.out, topics.ROBOT_ARM_COMMAND)
     assert not (sent == 0).all(axis=1).any()  # never an all-zero command
 
@@ -284,9 +322,12 @@ def test_frames_after_the_stop_are_recorded_not_failed(tmp_path, sim_server):
     assert not [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.ERROR]
     frames = read(run.out, topics.VR_RIGHT_HAND)
     retargeted = read(run.out, topics.RETARGET_ARM)
-    assert 60 < len(retargeted) == c["offered"] < len(frames) < 280  # stopped mid-stream
+    kept = kept_frames(run.out)[: len(retargeted)]  # all, unless a starved host skipped late ones
+    assert len(retargeted) == c["offered"] and kept[-1] + 1 < len(frames) < 280  # stopped mid-stream
     assert c["after_stop"] > 0
-    assert retargeted[-1][0] == frames[len(retargeted) - 1][0]  # the frames before the stop, all of them
+    # The frames before the stop, all of them (retargeted or skipped as late), and only those.
+    assert [t for t, _ in retargeted] == [frames[i][0] for i in kept]
+    assert kept[-1] >= 60 and kept[-1] + 1 == len(kept) + c.get("skipped/late", 0)
     end = [t for t, m in read(run.out, topics.SESSION_EVENTS) if m.kind == EV.EPISODE_END]
     assert len(end) == 1 and end[0] >= retargeted[-1][0]
 

@@ -67,21 +67,21 @@ def test_flipped_bytes_lose_only_their_chunk(session, tmp_path_factory, chunk, s
 
 def test_the_flip_that_once_crashed_levr_info(session, tmp_path):
     """Bytes 23677 ^ 0x31, 23751 ^ 0xc8 and 23974 ^ 0x03 of the fixture as it was then (since schemas/levr.proto
-    grew by a hold reason and FOLLOW's fields, 113 bytes later: 23790, 23864, 24087), all in its 20th chunk:
+    grew by a hold reason, FOLLOW's fields and FRAME_SKIPPED, 141 bytes later: 23818, 23892, 24115), all in its 20th chunk:
     read without its CRC checked, that chunk decoded into a message whose log time was beyond 2⁶³ ns and
     `levr info` died of an OverflowError. Now the CRC fails, info summarises the other 46 chunks and
     names the damaged one, and the exit is one sentence."""
     span = chunk_map(session)[ONCE_CRASHED["chunk"]]
-    assert span.start == 23625, "the fixture's layout changed: find this damage's new place"
+    assert span.start == 23653, "the fixture's layout changed: find this damage's new place"
     data = bytearray(session.read_bytes())
     for at, mask in ONCE_CRASHED["spots"]:
         data[span.records_start + at] ^= mask
-    assert [span.records_start + at for at, _ in ONCE_CRASHED["spots"]] == [23790, 23864, 24087]
+    assert [span.records_start + at for at, _ in ONCE_CRASHED["spots"]] == [23818, 23892, 24115]
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
 
     info = file_info(bad)
-    assert info.damage == ["chunk at byte 23625: its CRC does not match its contents"]
+    assert info.damage == ["chunk at byte 23653: its CRC does not match its contents"]
     assert sum(t.count for t in info.topics) == 1600 - span.messages and info.messages_unread == span.messages
 
     r = subprocess.run([sys.executable, "-m", "levr_log.cli", "info", str(bad)], capture_output=True, text=True,
@@ -89,7 +89,7 @@ def test_the_flip_that_once_crashed_levr_info(session, tmp_path):
     assert r.returncode != 0 and "Traceback" not in r.stderr
     [line] = r.stderr.strip().splitlines()
     assert line.startswith("levr: ") and "damaged" in line and "levr recover" in line
-    assert "/session/events" in r.stdout and "damaged chunk at byte 23625" in r.stdout
+    assert "/session/events" in r.stdout and "damaged chunk at byte 23653" in r.stdout
 
 
 def test_two_hundred_random_offsets(session, tmp_path):

@@ -25,7 +25,7 @@ from levr_log.robot import build_server
 from tests.capture.test_cameras import _write_video
 from tests.fixtures.sessions import noisy_frame
 from tests.fixtures.wait import wait_until
-from tests.live.helpers import assert_accounted, positions, read, run_live
+from tests.live.helpers import assert_accounted, kept_frames, positions, read, run_live
 
 UPDATE = (format_wrist_line("right", np.array([0.1, 1.2, 0.3]), np.array([0.0, 0.0, 0.0, 1.0])) + b"\n"
           + format_landmarks_line("right", np.full(63, 0.01)))
@@ -82,7 +82,8 @@ def test_a_robot_server_restarted_mid_teleop(tmp_path):
     assert c["sent"] > box["at_restart"]["sent"] + 10, "teleop went on with the restarted server"
     errors = [m.text for _, m in read(run.out, topics.SESSION_EVENTS) if m.kind == pb.SessionEvent.ERROR]
     assert any(e.startswith("robot: ") for e in errors)
-    # Nothing recorded is lost: every tracking frame is in the file, retargeted.
-    assert len(read(run.out, topics.VR_RIGHT_HAND)) == len(read(run.out, topics.RETARGET_ARM)) == 350
+    # Nothing recorded is lost: every tracking frame is in the file, retargeted or skipped as late.
+    assert len(read(run.out, topics.VR_RIGHT_HAND)) == 350
+    assert len(read(run.out, topics.RETARGET_ARM)) == len(kept_frames(run.out)) == 350 - c.get("skipped/late", 0)
     sent = positions(run.out, topics.ROBOT_ARM_COMMAND)
     assert len(sent) == c["sent"] and not (sent == 0).all(axis=1).any()  # never an all-zero command

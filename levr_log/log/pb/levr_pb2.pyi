@@ -322,6 +322,7 @@ class SessionEvent(_message.Message):
         TRACKING_RESTORED: _ClassVar[SessionEvent.Kind]
         ERROR: _ClassVar[SessionEvent.Kind]
         ANCHOR: _ClassVar[SessionEvent.Kind]
+        FRAME_SKIPPED: _ClassVar[SessionEvent.Kind]
     KIND_UNSPECIFIED: SessionEvent.Kind
     SESSION_START: SessionEvent.Kind
     SESSION_STOP: SessionEvent.Kind
@@ -342,6 +343,7 @@ class SessionEvent(_message.Message):
     TRACKING_RESTORED: SessionEvent.Kind
     ERROR: SessionEvent.Kind
     ANCHOR: SessionEvent.Kind
+    FRAME_SKIPPED: SessionEvent.Kind
     KIND_FIELD_NUMBER: _ClassVar[int]
     TEXT_FIELD_NUMBER: _ClassVar[int]
     SOURCE_FIELD_NUMBER: _ClassVar[int]
