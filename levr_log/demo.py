@@ -15,7 +15,8 @@ simulated time, so a busy machine records the same session, only later. The same
 clock, over sockets (`levr serve-robot`, `levr teleop`, `levr sim-quest`), is what a lab runs with
 a headset; it is not the demo's, because a live sim paced by the wall clock records what the
 machine could keep up with: on a starved one (CI, beside a Ray cluster) the live retargeting fell
-a second behind and the export rightly refused the session's stale actions.
+a second behind and the export rightly refused the session's stale actions. (Late frames are now
+skipped, but a host that cannot keep the 1 kHz state stream still records gaps.)
 """
 
 from __future__ import annotations
