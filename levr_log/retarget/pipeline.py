@@ -113,6 +113,12 @@ class RetargetPipeline:
     # -- one tracking frame --------------------------------------------------------------------------
     def _on_frame(self, msg: pb.HandTracking, t_ns: int) -> list[tuple[str, Message]]:
         t0 = time.thread_time_ns()
+        # Time-aware filters get seconds since this pipeline's first frame: a log time in seconds
+        # (~1.8e9) keeps only 0.2 µs, so the same session's intervals rounded differently for each
+        # wall-clock start (levr collect's outcome moved by up to 31 ms between runs of one seed),
+        # and a follower joins the limited states in exactly their interval.
+        if self._t0_ns is None:
+            self._t0_ns = t_ns
         if self._clutch_event or self._clutch_fist:
             self._was_clutched = True
             arm, target = ArmSolution(None, pb.HOLD_CLUTCH), None
@@ -128,10 +134,6 @@ class RetargetPipeline:
         if self._limiter is not None:
             # Solved or held, the command moves towards the last solution within the arm's limits: a
             # hold brakes to rest instead of stopping dead.
-            # Seconds since this pipeline's first frame: a log time in seconds (~1.8e9) keeps only
-            # 0.2 µs, and a follower joins the limited states in exactly their interval.
-            if self._t0_ns is None:
-                self._t0_ns = t_ns
             self._q_arm = self._limiter(self._q_ik, (t_ns - self._t0_ns) / 1e9)
         t2 = time.thread_time_ns()
         return [
@@ -177,7 +179,7 @@ class RetargetPipeline:
         pts = np.array(msg.landmarks, dtype=float)
         if n != _N_LANDMARKS or not np.all(np.abs(pts) < _MAX_LANDMARK_M):  # wrist-local; NaN fails too
             return self.hand.hold(pb.HOLD_INVALID_INPUT)
-        return self.hand.step(pts.reshape(21, 3), msg.pinky_shifted, t_ns / 1e9)
+        return self.hand.step(pts.reshape(21, 3), msg.pinky_shifted, (t_ns - self._t0_ns) / 1e9)
 
     # -- outputs -----------------------------------------------------------------------------------
     def _arm_msg(self, s: ArmSolution, target, t_ns: int, compute_ns: int) -> pb.ArmRetarget:

@@ -202,7 +202,8 @@ class HandBranch:
         return self._pinky if mode == "on" or (mode == "auto" and pinky_shifted) else None
 
     def step(self, landmarks_unity: np.ndarray, pinky_shifted: bool, t_s: float = 0.0) -> HandOutput:
-        """`t_s`: the frame's time (its log time), for the time-aware filters."""
+        """`t_s`: the frame's time in seconds (since the stream began: only differences matter), for the
+        time-aware filters."""
         P = preprocess(landmarks_unity, side=self.side, scale=self._scale, wrist_frame=self.p.wrist_frame,
                        pinky=self._pinky_for(pinky_shifted))
         if self._finger_scales is not None:
